@@ -3,15 +3,16 @@
 The Fig. 20 scenario (configs/paper/fig20_burst_loss.yaml) at full Kinect resolution
 (512 x 424) in lockstep, recorded as `cpsnav run` records it:
 - real-time factor over Zenoh (target >= 10) and in-process, and their ratio (target >= 0.67);
-- per-hop latency of the bus (one way, on the monotonic clock all processes share: from an
-  agent's stamp before it publishes a batch to the downstream agent's subscriber callback)
-  against a raw Zenoh ping-pong (64 B, a callback echo in another process) measured in the
-  same run twice: on the idle machine before the graph runs, and alongside the Zenoh graph
-  run (a paced ping every 2 ms, from its own processes), i.e. under the same load. The raw
-  legs are measured the way the bus hops are (sender's stamp before the put to the
-  receiver's callback, each way) and also given as round trip / 2. Target: bus p50 within
-  2x of raw p50 under load (judged on the like-for-like one-way legs of the run the pings
-  went alongside; every figure is printed, and the hop per link);
+- per-hop latency of the bus against raw Zenoh measured in the same run. A bus hop is one
+  way, on the monotonic clock all processes share: from an agent's stamp before it packs
+  and publishes a batch to the downstream agent's subscriber callback. One more Zenoh run
+  (not in the RTF figures) is made with probes: before each batch the agent sends a raw
+  8-byte Zenoh sample on the same link (`cpsnav.runtime.wire` PROBE), so every bus hop has
+  a raw Zenoh hop beside it, between the same processes at the same moment. Target: bus
+  p50 within 2x of that raw p50. For scale it also prints a raw ping-pong (64 B, a callback
+  echo in another process; one-way legs and round trip / 2) on the idle machine and paced
+  every 2 ms from its own processes alongside the probed run: how far the graph's own load
+  slows every hop, raw or not. Callbacks are called as the bus's are (on Zenoh's thread);
 - where the time goes: each agent's compute time and the recorder process's CPU time.
 
     .venv/bin/python benchmarks/graph_speed.py [--repeat N] [--duration S] [--pings N]
@@ -49,6 +50,11 @@ KINECT = (512, 424)
 _STAMPS = struct.Struct("<qq")  # the echo's (arrival of the ping, publication of the pong)
 
 
+def _on_zenoh_thread(callback):
+    """A subscriber handler called on Zenoh's receiving thread, as the agents' are."""
+    return zenoh.handlers.Callback(callback, indirect=False)
+
+
 def echo(ep: str, prefix: str) -> None:
     """The far end of the raw ping-pong: answer every ping from the callback with its
     arrival stamp and the pong's publication stamp."""
@@ -61,7 +67,7 @@ def echo(ep: str, prefix: str) -> None:
             arrival = time.monotonic_ns()
             pub.put(_STAMPS.pack(arrival, time.monotonic_ns()))
 
-        sub = session.declare_subscriber(f"{prefix}/ping", answer)
+        sub = session.declare_subscriber(f"{prefix}/ping", _on_zenoh_thread(answer))
         token = session.liveliness().declare_token(f"{prefix}/alive/echo")
         sys.stdin.read()  # until the parent closes our stdin
         token.undeclare()
@@ -82,8 +88,8 @@ def raw_ping_pong(n: int, size: int = 64, pause_s: float = 0.0,
         if not wait_for_liveliness(session, f"{prefix}/alive/echo", 30.0):
             raise RuntimeError("the echo process did not come up")
         pongs: queue.SimpleQueue = queue.SimpleQueue()
-        sub = session.declare_subscriber(
-            f"{prefix}/pong", lambda s: pongs.put((time.monotonic_ns(), s.payload.to_bytes())))
+        sub = session.declare_subscriber(f"{prefix}/pong", _on_zenoh_thread(
+            lambda s: pongs.put((time.monotonic_ns(), s.payload.to_bytes()))))
         pub = session.declare_publisher(f"{prefix}/ping",
                                         congestion_control=zenoh.CongestionControl.BLOCK)
         payload = bytes(size)
@@ -107,7 +113,7 @@ def raw_ping_pong(n: int, size: int = 64, pause_s: float = 0.0,
         close_quietly(session)
 
 
-def graph_run(transport: str, duration: float | None, out: Path) -> dict:
+def graph_run(transport: str, duration: float | None, out: Path, probe: bool = False) -> dict:
     config = load_scenario(CONFIG)
     data = config.model_dump(by_alias=True)
     data["run"].update(transport=transport, mode="lockstep")
@@ -116,7 +122,7 @@ def graph_run(transport: str, duration: float | None, out: Path) -> dict:
     config = type(config).model_validate(data)
     if (config.sensor.width, config.sensor.height) != KINECT:
         raise SystemExit(f"{CONFIG} is not at full Kinect resolution {KINECT}")
-    summary = run(config, out, status=False)
+    summary = run(config, out, status=False, probe=probe)
     if summary["status"] != "completed":
         raise SystemExit(f"the {transport} run did not complete: {summary['error']}")
     return summary
@@ -127,13 +133,15 @@ def ms(ns) -> float:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--repeat", type=int, default=1, help="runs per transport (best is kept)")
-    p.add_argument("--duration", type=float, help="override run.duration_s")
-    p.add_argument("--pings", type=int, default=2000)
-    p.add_argument("--echo", nargs=2, metavar=("ENDPOINT", "PREFIX"), help=argparse.SUPPRESS)
-    p.add_argument("--paced-pings", type=Path, help=argparse.SUPPRESS)
-    args = p.parse_args()
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="runs per transport (best is kept)")
+    parser.add_argument("--duration", type=float, help="override run.duration_s")
+    parser.add_argument("--pings", type=int, default=2000)
+    parser.add_argument("--echo", nargs=2, metavar=("ENDPOINT", "PREFIX"),
+                        help=argparse.SUPPRESS)
+    parser.add_argument("--paced-pings", type=Path, help=argparse.SUPPRESS)
+    args = parser.parse_args()
     if args.echo:
         echo(*args.echo)
         return
@@ -143,41 +151,20 @@ def main() -> None:
         np.save(args.paced_pings, raw_ping_pong(10**7, pause_s=0.002, stop=stop))
         return
     with tempfile.TemporaryDirectory() as tmp:
-        raw = raw_ping_pong(args.pings)
-        loaded_file = Path(tmp) / "loaded.npy"
+        idle = raw_ping_pong(args.pings)
         runs = {"inproc": [], "zenoh": []}
-        window = (0.0, 0.0)
         for i in range(args.repeat):
             for transport in runs:
-                pinger = None
-                if transport == "zenoh" and i == 0:
-                    pinger = subprocess.Popen([sys.executable, __file__,
-                                               "--paced-pings", str(loaded_file)])
-                begin = time.monotonic_ns()
-                summary = graph_run(transport, args.duration, Path(tmp) / f"{transport}{i}")
-                runs[transport].append(summary)
-                if pinger is not None:
-                    pinger.send_signal(signal.SIGINT)
-                    pinger.wait(30)
-                    start = begin + 1e9 * summary["startup_s"]  # the run phase, about
-                    window = (start, start + 1e9 * summary["wall_time_s"])
-        rows = np.load(loaded_file)
-        loaded = rows[(rows[:, 0] >= window[0]) & (rows[:, 0] <= window[1])]
+                runs[transport].append(
+                    graph_run(transport, args.duration, Path(tmp) / f"{transport}{i}"))
+        probed, paced = probed_run(args.duration, Path(tmp))
     best = {t: max(rs, key=lambda s: s["real_time_factor"]) for t, rs in runs.items()}
     z, ip = best["zenoh"], best["inproc"]
-    if z["content_hash"] != ip["content_hash"]:
-        raise SystemExit("content hashes differ between the buses")
+    if len({z["content_hash"], ip["content_hash"], probed["content_hash"]}) != 1:
+        raise SystemExit("content hashes differ between the buses or with probes")
     ratio = z["real_time_factor"] / ip["real_time_factor"]
-    paced = runs["zenoh"][0]  # the run the paced pings went alongside
-    hop = paced["bus_hop_ms"]
-
-    def legs(r: np.ndarray) -> np.ndarray:
-        return r[:, 2:4].ravel()
-
-    def p(values: np.ndarray, q: float) -> float:
-        return ms(np.percentile(values, q)) if values.size else float("nan")
-
-    hop_ratio = hop["p50_ms"] / p(legs(loaded), 50)
+    bus, raw = probed["bus_hop_ms"], probed["raw_hop_ms"]
+    hop_ratio = bus["p50_ms"] / raw["p50_ms"]
 
     def verdict(ok: bool) -> str:
         return "met" if ok else "MISSED"
@@ -191,24 +178,53 @@ def main() -> None:
     print(f"  RTF zenoh >= {RTF_TARGET:g}: {verdict(z['real_time_factor'] >= RTF_TARGET)}")
     print(f"  ratio zenoh / inproc {ratio:.2f} (target >= {RATIO_TARGET}): "
           f"{verdict(ratio >= RATIO_TARGET)}")
-    print(f"  bus hop             p50 {hop['p50_ms']:.3f} ms  p99 {hop['p99_ms']:.3f} ms  "
-          f"({hop['n']} one-way hops: each batch to each downstream agent, in the first Zenoh "
-          f"run, the one beside the paced pings)")
-    per_link = ", ".join(f"{link} {h['p50_ms']:.3f}"
-                         for link, h in paced["bus_hop_ms_by_link"].items())
-    print(f"    p50 per link (ms): {per_link}")
-    for name, r in (("idle", raw), ("in run", loaded)):
-        print(f"  raw zenoh, {name:7s} one-way p50 {p(legs(r), 50):.3f} ms  "
-              f"p99 {p(legs(r), 99):.3f} ms; round trip / 2 p50 {p(r[:, 1], 50):.3f} ms  "
-              f"({len(r)} pings of 64 B" + (", paced, alongside the Zenoh graph run)"
-                                             if name == "in run" else ")"))
-    print(f"  bus / raw one-way p50 in the same run {hop_ratio:.2f} (against round trip / 2: "
-          f"{hop['p50_ms'] / p(loaded[:, 1], 50):.2f}; idle: "
-          f"{hop['p50_ms'] / p(legs(raw), 50):.2f}) (target <= {HOP_TARGET:g}): "
+    print(f"  hops, one way, in the probed Zenoh run (RTF {probed['real_time_factor']:.2f}):")
+    print(f"    bus hop            p50 {bus['p50_ms']:.3f} ms  p99 {bus['p99_ms']:.3f} ms  "
+          f"({bus['n']}: each batch to each downstream agent)")
+    print(f"    raw Zenoh probe    p50 {raw['p50_ms']:.3f} ms  p99 {raw['p99_ms']:.3f} ms  "
+          f"({raw['n']}: 8 B just before each batch, same processes and links)")
+    by_link = probed["raw_hop_ms_by_link"]
+    per_link = ", ".join(f"{link} {h['p50_ms']:.3f}/{by_link[link]['p50_ms']:.3f}"
+                         for link, h in probed["bus_hop_ms_by_link"].items())
+    print(f"    p50 per link, bus/raw (ms): {per_link}")
+    print(f"  bus / raw Zenoh p50 in the same run {hop_ratio:.2f} (target <= {HOP_TARGET:g}): "
           f"{verdict(hop_ratio <= HOP_TARGET)}")
+    for name, r in (("idle machine", idle), ("paced in run", paced)):
+        print(f"  raw ping-pong, {name}: one-way p50 {p(legs(r), 50):.3f} ms  "
+              f"p99 {p(legs(r), 99):.3f} ms; round trip / 2 p50 {p(r[:, 1], 50):.3f} ms  "
+              f"({len(r)} pings of 64 B" + (", every 2 ms, from processes of their own, "
+                                             "beside the probed run)" if r is paced else ")"))
+    print(f"  bus hop / paced ping-pong one-way p50 {bus['p50_ms'] / p(legs(paced), 50):.2f} "
+          f"(the cost of the graph's load on a hop at the graph's busy moments)")
     busy = ", ".join(f"{n} {s:.2f}" for n, s in z["agent_busy_s"].items())
     print(f"  where the time goes (zenoh, s): agents busy {busy}; recorder process CPU "
           f"{z['recorder_cpu_s']:.2f}; agent start-up {z['startup_s']:.2f} (not in the RTF)")
+
+
+def probed_run(duration: float | None, tmp: Path) -> tuple[dict, np.ndarray]:
+    """The Zenoh run with probes, and the paced raw ping-pong rows taken beside it."""
+    pings = tmp / "paced.npy"
+    pinger = subprocess.Popen([sys.executable, __file__, "--paced-pings", str(pings)])
+    begin = time.monotonic_ns()
+    try:
+        summary = graph_run("zenoh", duration, tmp / "probed", probe=True)
+    finally:
+        pinger.send_signal(signal.SIGINT)
+        pinger.wait(30)
+    start = begin + 1e9 * summary["startup_s"]  # the run phase, about
+    rows = np.load(pings)
+    window = (rows[:, 0] >= start) & (rows[:, 0] <= start + 1e9 * summary["wall_time_s"])
+    return summary, rows[window]
+
+
+def legs(r: np.ndarray) -> np.ndarray:
+    """Both one-way legs of ping-pong rows."""
+    return r[:, 2:4].ravel()
+
+
+def p(values: np.ndarray, q: float) -> float:
+    """Percentile q in ms of ns values (nan when empty)."""
+    return ms(np.percentile(values, q)) if values.size else float("nan")
 
 
 if __name__ == "__main__":

@@ -98,6 +98,21 @@ def test_lockstep_same_content_over_zenoh_and_inproc(inproc_hashes, tmp_path):
     assert summary["links"]["sensor.frame->guidance.frame"]["dropped"] > 0
     assert summary["agent_exit_status"] == dict.fromkeys(summary["agent_exit_status"], 0)
     assert json.loads((tmp_path / "config.json").read_text())["run"]["seed"] == 3
+    assert summary["bus_hop_ms"]["n"] > 0 and "raw_hop_ms" not in summary
+
+
+def test_probes_time_a_raw_zenoh_hop_beside_every_bus_hop_and_change_nothing(inproc_hashes,
+                                                                           tmp_path):
+    summary = run(scenario(3), tmp_path, status=False, probe=True)
+    assert summary["status"] == "completed", summary["error"]
+    assert summary["content_hash"] == inproc_hashes[3]
+    bus, raw = summary["bus_hop_ms_by_link"], summary["raw_hop_ms_by_link"]
+    assert set(raw) == set(bus) == {
+        "plant->sensor", "sensor->guidance", "guidance->controller", "plant->controller",
+        "controller->plant", "plant->monitor", "controller->monitor"}
+    for link, hops in bus.items():  # one probe per batch (the last may beat its batch home)
+        assert hops["n"] > 0 and abs(raw[link]["n"] - hops["n"]) <= 1, link
+        assert 0 < raw[link]["p50_ms"] < 1000
 
 
 def test_two_runs_at_once_do_not_hear_each_other(inproc_hashes, tmp_path):

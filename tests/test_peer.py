@@ -85,7 +85,9 @@ def drive_peers(config, pick_seed: int, max_batch: dict | None = None):
         bulk = bulks[node]
         bulk.add(items, payloads, fates)
         if sched.finished or sched.progress_ns - bulk.since >= BULK_NS:
-            bulk.publish(pubs[(node, "bulk")], sched.progress_ns)
+            chunks, emits, bulk_fates = bulk.take(sched.progress_ns)
+            pubs[(node, "bulk")].put(b"".join(chunks), wire.BatchHeader(
+                sched.progress_ns, 0, emits, bulk_fates).pack())
     return sink, log
 
 
@@ -142,18 +144,9 @@ def test_a_bulk_is_its_batches_merged_with_fates_pointing_at_the_same_emits():
     b = [wire.Item("pose", 10, 1, 3)]
     bulk.add(a, [b"p0", b"o"], [wire.FateItem(0, 1, 0, 0.0, "delivered", "none", 0.0)])
     bulk.add(b, [b"p1!"], [wire.FateItem(0, 0, 1, 1e-8, "dropped", "bad", None)])
-    sent = []
-
-    class Pub:
-        def put(self, payload, attachment):
-            sent.append((payload, wire.unpack(attachment)))
-
-    bulk.publish(Pub(), 20)
-    payload, head = sent[0]
-    chunks = wire.split_payload(payload, head.emits)
-    assert head.progress == 20 and head.emits == a + b
-    assert [chunks[f.emit] for f in head.fates] == [b"o", b"p1!"]
+    chunks, emits, fates = bulk.take(20)
+    assert emits == a + b and chunks == [b"p0", b"o", b"p1!"]
+    assert [chunks[f.emit] for f in fates] == [b"o", b"p1!"]
     assert bulk.since == 20
-    bulk.publish(Pub(), 30)
-    assert sent[1][1].emits == [] and sent[1][1].progress == 30
+    assert bulk.take(30) == ([], [], []) and bulk.since == 30
 

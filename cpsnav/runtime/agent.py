@@ -59,11 +59,11 @@ BULK_NS = 100_000_000  # sim time between two bulks of a node (and its last one 
 
 class Pending:
     """A node's batches since its last bulk, merged: the stream of the recorder and of the
-    nodes no other node waits on, which need not wake at every batch. `publish` sends them
+    nodes no other node waits on, which need not wake at every batch. `take` returns them
     as one batch (fates re-pointed at the merged emits)."""
 
     def __init__(self) -> None:
-        self.since = 0  # the progress at the last publication
+        self.since = 0  # the progress at the last take
         self._clear()
 
     def _clear(self) -> None:
@@ -78,11 +78,12 @@ class Pending:
         self._items += items
         self._chunks += chunks
 
-    def publish(self, pub, progress_ns: int) -> None:
-        head = wire.BatchHeader(progress_ns, time.monotonic_ns(), self._items, self._fates)
-        pub.put(b"".join(self._chunks), attachment=head.pack())
+    def take(self, progress_ns: int) -> tuple[list[bytes], list[wire.Item], list[wire.FateItem]]:
+        """(payload chunks, emits, fates) of the merged batches; empties the bulk."""
+        taken = self._chunks, self._items, self._fates
         self._clear()
         self.since = progress_ns
+        return taken
 
 
 _HUB_GONE = ("", b"", b"", 0)  # inbox sentinel: the hub's liveliness token went away
@@ -96,7 +97,7 @@ class Agent:
     """A node on a session: inbox queue, publishers, token. `close()` when done."""
 
     def __init__(self, session: zenoh.Session, node: Node, kind: str, prefix: str, seed: int,
-                 upstream: list[str] = (), stream: str = "batch"):
+                 upstream: list[str] = (), stream: str = "batch", probe: bool = False):
         self.node, self.kind, self.prefix = node, kind, prefix
         self.rng: np.random.Generator = named_rng(seed, kind)
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
@@ -109,10 +110,22 @@ class Agent:
             )
             for leaf in (*node.OUTPUTS, "batch", "bulk", "report")
         }
-        self._subs = [session.declare_subscriber(key, self._on_sample) for key in (
+        # Callbacks run on Zenoh's receiving thread (not a Python thread of their own): one
+        # wakeup less per hop. They only stamp, copy and enqueue.
+        on_sample = zenoh.handlers.Callback(self._on_sample, indirect=False)
+        self._subs = [session.declare_subscriber(key, on_sample) for key in (
             wire.in_key(prefix, kind, "**"), *(wire.out_key(prefix, up, stream)
                                                 for up in upstream)
         )]
+        self.probe_ns: dict[str, list[int]] = {up: [] for up in upstream} if probe else {}
+        self.probes = {}
+        if probe:
+            on_probe = zenoh.handlers.Callback(self._on_probe, indirect=False)
+            self._subs += [session.declare_subscriber(wire.probe_key(prefix, up, stream),
+                                                      on_probe) for up in upstream]
+            self.probes = {leaf: session.declare_publisher(wire.probe_key(prefix, kind, leaf),
+                                                           congestion_control=block)
+                           for leaf in ("batch", "bulk")}
         self._hub = session.liveliness().declare_subscriber(
             wire.alive_key(prefix, "hub"), self._on_hub
         )
@@ -121,6 +134,11 @@ class Agent:
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         self.inbox.put(wire.received(sample))
+
+    def _on_probe(self, sample: zenoh.Sample) -> None:
+        arrival = time.monotonic_ns()
+        (sent,) = wire.PROBE.unpack(sample.payload.to_bytes())
+        self.probe_ns[wire.split_key(str(sample.key_expr))[0]].append(arrival - sent)
 
     def _on_hub(self, sample: zenoh.Sample) -> None:
         if sample.kind == zenoh.SampleKind.DELETE:
@@ -180,7 +198,8 @@ class Agent:
                 return
             else:
                 raise ProtocolError(f"{self.kind}: unexpected {type(head).__name__} on {key}")
-        report = {"node": self.kind, "steps": sched.next, "hop_ns": hops, "busy_ns": busy}
+        report = {"node": self.kind, "steps": sched.next, "hop_ns": hops, "busy_ns": busy,
+                  "probe_ns": self.probe_ns}
         self.pubs["report"].put(wire.encode_report(report), attachment=wire.ReportHeader().pack())
         while not self.stop.is_set():  # until stop: late batches of upstream nodes are ignored
             item = self._next(_POLL_S)
@@ -216,14 +235,22 @@ class Agent:
                 items.append(wire.Item(e.port, t_ns, seq, len(data)))
                 chunks.append(data)
         fates = sched.route(items)
-        now = time.monotonic_ns()
+        busy = time.monotonic_ns() - begin
         if sched.publishes_batches:
-            head = wire.BatchHeader(sched.progress_ns, now, items, fates).pack()
-            self.pubs["batch"].put(b"".join(chunks), attachment=head)
+            self._send("batch", chunks, sched.progress_ns, items, fates)
         bulk.add(items, chunks, fates)
         if sched.finished or sched.progress_ns - bulk.since >= BULK_NS:
-            bulk.publish(self.pubs["bulk"], sched.progress_ns)
-        return now - begin
+            chunks, items, fates = bulk.take(sched.progress_ns)
+            self._send("bulk", chunks, sched.progress_ns, items, fates)
+        return busy
+
+    def _send(self, stream: str, chunks: list[bytes], progress_ns: int,
+              items: list[wire.Item], fates: list[wire.FateItem]) -> None:
+        """Publish a batch (stamped before it is packed), after its probe if probing."""
+        if self.probes:
+            self.probes[stream].put(wire.PROBE.pack(time.monotonic_ns()))
+        head = wire.BatchHeader(progress_ns, time.monotonic_ns(), items, fates)
+        self.pubs[stream].put(b"".join(chunks), attachment=head.pack())
 
     # --- realtime ------------------------------------------------------------------------
 
@@ -289,12 +316,14 @@ def _parse_args(kind: str, argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--prefix", required=True, help="the run's key prefix, cpsnav/<run id>")
     p.add_argument("--config", required=True, help="the resolved scenario config (JSON)")
     p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--probe", action="store_true",
+                   help="lockstep: send a raw Zenoh probe before each batch (cpsnav.runtime.wire)")
     p.add_argument("--log-level", default="WARNING")
     return p.parse_args(argv)
 
 
 def serve(node: Node, kind: str, config: ScenarioConfig, connect: str, prefix: str,
-          mode: str) -> int:
+          mode: str, probe: bool = False) -> int:
     """Bind `node` to the bus at `connect` under `prefix` and run until stopped."""
     session = zenoh.open(loopback_config(connect=[connect]))
     agent = None
@@ -302,7 +331,8 @@ def serve(node: Node, kind: str, config: ScenarioConfig, connect: str, prefix: s
         sched = PeerSchedule(config, kind, MAX_BATCH.get(kind)) if mode == "lockstep" else None
         upstream = [] if sched is None else sorted(sched.progress)
         stream = "batch" if sched is None else sched.stream
-        agent = Agent(session, node, kind, prefix, config.run.seed, upstream, stream)
+        agent = Agent(session, node, kind, prefix, config.run.seed, upstream, stream,
+                      probe and sched is not None)
         stop = agent.stop
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
@@ -325,7 +355,7 @@ def main(kind: str, argv: list[str] | None = None) -> int:
     config = ScenarioConfig.model_validate_json(Path(args.config).read_text())
     node = make_node(kind, config)
     try:
-        return serve(node, kind, config, args.connect, args.prefix, args.mode)
+        return serve(node, kind, config, args.connect, args.prefix, args.mode, args.probe)
     except MessageError as e:
         log.error("%s: malformed message on the bus: %s", kind, e)
         return 1

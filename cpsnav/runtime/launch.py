@@ -93,8 +93,11 @@ class StatusLine:
             self.stream.flush()
 
 
-def run(config: ScenarioConfig, out_dir: Path, status: bool = True) -> dict[str, Any]:
-    """Run the scenario; write run.mcap and summary.json into out_dir; return the summary."""
+def run(config: ScenarioConfig, out_dir: Path, status: bool = True,
+        probe: bool = False) -> dict[str, Any]:
+    """Run the scenario; write run.mcap and summary.json into out_dir; return the summary.
+    `probe` (Zenoh, lockstep): the agents send a raw Zenoh probe before each batch, and the
+    summary gives their one-way latency beside the bus hops' (benchmarks/graph_speed.py)."""
     from cpsnav.record import Recorder
     from cpsnav.record.remote import RecorderProcess
 
@@ -118,7 +121,7 @@ def run(config: ScenarioConfig, out_dir: Path, status: bool = True) -> dict[str,
             outcome = _run_inproc(config, recorder, line, timing)
         else:
             outcome = _run_zenoh(config, config_path, f"cpsnav/{run_id}", recorder, line,
-                                 timing)
+                                 timing, probe)
     finally:
         _hold_signals()  # finish writing whatever happens now
         try:
@@ -177,16 +180,16 @@ def _run_inproc(config, recorder, line: StatusLine, timing: dict) -> tuple[str, 
     return result.status, result.error
 
 
-def _agent_args(ep: str, prefix: str, config_path: Path, mode: str):
+def _agent_args(ep: str, prefix: str, config_path: Path, mode: str, probe: bool):
     def args(kind: str) -> list[str]:
         return ["--connect", ep, "--prefix", prefix, "--config", str(config_path),
-                "--mode", mode]
+                "--mode", mode, *(["--probe"] if probe else [])]
 
     return args
 
 
 def _run_zenoh(config: ScenarioConfig, config_path: Path, prefix: str, recorder,
-               line: StatusLine, timing: dict) -> tuple[str, str | None]:
+               line: StatusLine, timing: dict, probe: bool) -> tuple[str, str | None]:
     from cpsnav.record.remote import RecorderFailure
     from cpsnav.runtime.hub import Inbox, InboxPublishers
 
@@ -207,7 +210,7 @@ def _run_zenoh(config: ScenarioConfig, config_path: Path, prefix: str, recorder,
         agents = AgentProcesses(tuple(NODE_PORTS), watch, prefix, out_dir / "logs")
         if config.run.mode == "lockstep":
             recorder.attach_bus(ep, prefix)
-        agents.start(_agent_args(ep, prefix, config_path, config.run.mode))
+        agents.start(_agent_args(ep, prefix, config_path, config.run.mode, probe))
         timing["startup_s"] = agents.wait_ready(READY_TIMEOUT_S)
         line.restart()
         if config.run.mode == "lockstep":
@@ -265,9 +268,13 @@ def _lockstep(config, recorder, inbox, pubs, agents, line: StatusLine, timing: d
         timing["sim_time_s"] = watch.sim_time_ns / NS_PER_S
         watch.collect_reports(REPORT_TIMEOUT_S)
     reports = watch.reports
-    hops = {f"{src}->{node}": h for node, r in reports.items() for src, h in r["hop_ns"].items()}
-    timing["bus_hop_ms"] = summarize_ns([h for h in hops.values() for h in h])
-    timing["bus_hop_ms_by_link"] = {link: summarize_ns(h) for link, h in sorted(hops.items())}
+    for name, field in (("bus_hop", "hop_ns"), ("raw_hop", "probe_ns")):
+        hops = {f"{src}->{node}": h for node, r in reports.items()
+                for src, h in r[field].items()}
+        if hops or name == "bus_hop":  # raw hops only when probing
+            timing[f"{name}_ms"] = summarize_ns([h for h in hops.values() for h in h])
+            timing[f"{name}_ms_by_link"] = {link: summarize_ns(h)
+                                            for link, h in sorted(hops.items())}
     timing["agent_busy_s"] = {n: r["busy_ns"] / 1e9 for n, r in sorted(reports.items())}
     missing = sorted(set(NODE_PORTS) - set(reports))
     if missing:

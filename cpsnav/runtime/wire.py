@@ -16,7 +16,10 @@ prefix `cpsnav/<run id>`:
 - `<prefix>/in/<node>/start`, `.../stop`: from the hub; realtime deliveries on
   `<prefix>/in/<node>/<port>` (the sender's emit, relayed by the channel). One wildcard
   subscriber per node sees them in the order sent;
-- `<prefix>/alive/<name>`: liveliness tokens (the five nodes and the hub).
+- `<prefix>/alive/<name>`: liveliness tokens (the five nodes and the hub);
+- `<prefix>/probe/<node>/batch|bulk`: with `--probe` (lockstep), a raw 8-byte Zenoh sample
+  (PROBE, the sender's stamp) sent just before each batch or bulk on the same sessions, so
+  the bus hop can be compared with a raw Zenoh hop on the same link at the same moment.
 Wall-clock stamps are `time.monotonic_ns()`, one clock for every process on a Linux host;
 they feed measurements only, never the recorded content.
 """
@@ -228,12 +231,19 @@ def out_key(prefix: str, node: str, leaf: str) -> str:
     return f"{prefix}/out/{node}/{leaf}"
 
 
+def probe_key(prefix: str, node: str, stream: str) -> str:
+    return f"{prefix}/probe/{node}/{stream}"
+
+
+PROBE = struct.Struct("<q")  # a probe's payload: the sender's monotonic ns before the put
+
+
 def alive_key(prefix: str, name: str) -> str:
     return f"{prefix}/alive/{name}"
 
 
 def split_key(key: str) -> tuple[str, str]:
-    """(node, leaf) of a key `<prefix>/<in|out>/<node>/<leaf>`."""
+    """(node, leaf) of a key `<prefix>/<in|out|probe>/<node>/<leaf>`."""
     head, _, leaf = key.rpartition("/")
     return head.rpartition("/")[2], leaf
 
