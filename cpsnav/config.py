@@ -122,6 +122,21 @@ class SensorConfig(Strict):
 # --- guidance and control ----------------------------------------------------------------
 
 
+class ConstantScript(Strict):
+    """Constant (v_d, w_d): Section VII's set point, line and circle."""
+
+    kind: Literal["constant"] = "constant"
+    v_d: float
+    w_d: float
+
+
+class RandomScript(Strict):
+    """Section VII's smooth random path, drawn from `seed` (cpsnav.control.paths)."""
+
+    kind: Literal["random"] = "random"
+    seed: Annotated[int, Field(ge=0)] = 7
+
+
 class GuidanceConfig(Strict):
     # kappa1, kappa2 and the ROI width are not given by the paper; these values let the default
     # mount (0.45 m, 30 deg down: the ROI sees about 0.7 m ahead) avoid obstacles.
@@ -134,6 +149,8 @@ class GuidanceConfig(Strict):
     passage_margin_m: NonNegFloat = 0.1
     tie_break_turn: Literal["left", "right"] = "left"  # sgn(0) in (2): obstacle dead centre
     rate_hz: PositiveFloat = 30.0
+    # predefined (v_d, w_d) instead of the depth guidance, which then ignores the frames
+    script: Annotated[ConstantScript | RandomScript, Field(discriminator="kind")] | None = None
 
 
 class KanayamaGains(Strict):
@@ -161,6 +178,7 @@ class ControllerConfig(Strict):
     k1: PositiveFloat = 5.0  # (35), switching SMC
     k2: PositiveFloat = 2.0
     rate_hz: PositiveFloat = 10.0
+    reference_start: Pose | None = None  # the reference (24) at t = 0; robot.start if null
     kanayama: KanayamaGains = KanayamaGains()
     yang_kim: YangKimGains = YangKimGains()
 

@@ -17,8 +17,7 @@ from cpsnav.overrides import apply_overrides, load_config, parse_assignment, par
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "configs" / "paper"
-SECTION7 = PAPER / "section7.yaml"  # not a scenario: cpsnav paper sim reads it
-CONFIGS = sorted(p for p in (ROOT / "configs").glob("**/*.yaml") if p != SECTION7)
+CONFIGS = sorted((ROOT / "configs").glob("**/*.yaml"))
 TWO = ROOT / "configs" / "two_obstacles.yaml"  # has no graph: section
 FIG20 = PAPER / "fig20_burst_loss.yaml"
 CMD = 4  # index of controller.cmd -> plant.cmd in the paper's graph
@@ -49,7 +48,8 @@ def test_schema_is_json_with_the_scenario_fields(capsys):
 def test_there_are_configs():
     names = {p.name for p in CONFIGS}
     assert {"fig18_no_loss.yaml", "fig19_random_loss.yaml", "fig20_burst_loss.yaml",
-            "fig21_comparison.yaml", "two_obstacles.yaml"} <= names
+            "fig21_comparison.yaml", "two_obstacles.yaml", "section7_setpoint.yaml",
+            "section7_line.yaml", "section7_circle.yaml", "section7_random.yaml"} <= names
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=[p.name for p in CONFIGS])
@@ -298,10 +298,14 @@ def test_paper_configs_match_the_paper():
         assert path.read_text().startswith("# Paper Fig. ")
 
 
-def test_section7_file_is_the_papers_set_up():
-    from cpsnav.paper.sim import Section7Config, load_section7
+def test_section7_scenarios_state_the_papers_set_up():
+    from cpsnav.paper.sim import Section7Config, load_section7, section7_files
 
-    setup = load_section7(SECTION7)
-    assert setup == Section7Config()  # the file states the defaults, which are the paper's
+    setup = load_section7()
+    assert setup == Section7Config()  # the files state the defaults, which are the paper's
     assert setup.robot_start == (3.0, -3.0, -1.0) and (setup.k1, setup.k2) == (5.0, 2.0)
     assert (setup.line.v_d, setup.circle.w_d) == (2.0, 1.0)
+    for case, path in section7_files().items():
+        config = load_config(path)
+        assert config.name == f"section7_{case}" and not config.world.obstacles
+        assert path.read_text().startswith("# Paper Section VII, case ")

@@ -2,9 +2,12 @@
 
 import json
 import math
+import re
 
 import pytest
+import yaml
 
+from cpsnav.errors import ConfigError
 from cpsnav.paper import sim
 
 KEYS = {"final_xe", "final_ye", "final_te", "final_z1", "sliding_time_s", "converged",
@@ -50,11 +53,40 @@ def test_kanayama_physics(result):
     assert not kan["setpoint"]["converged"]  # no lateral action when v_r = 0
 
 
-def test_a_bad_section7_file_exits_2_naming_the_field(tmp_path, capsys):
+def _copy_section7(tmp_path, edit=None):
+    """The four Section VII scenarios in tmp_path, `edit(case, mapping)` applied to each."""
+    tmp_path.mkdir(exist_ok=True)
+    for case, path in sim.section7_files().items():
+        data = yaml.safe_load(path.read_text())
+        if edit is not None:
+            edit(case, data)
+        (tmp_path / path.name).write_text(yaml.safe_dump(data))
+    return tmp_path
+
+
+def test_a_bad_section7_scenario_exits_2_naming_the_file_and_field(tmp_path, capsys):
     from cpsnav.cli import main
 
-    bad = tmp_path / "s7.yaml"
-    bad.write_text("k1: -1\n")
-    assert main(["paper", "sim", "--out", str(tmp_path), "--config", str(bad)]) == 2
+    def bad_gain(case, data):
+        if case == "line":
+            data["controller"]["k1"] = -1
+
+    folder = _copy_section7(tmp_path / "bad", bad_gain)
+    assert main(["paper", "sim", "--out", str(tmp_path), "--configs", str(folder)]) == 2
     err = capsys.readouterr().err
-    assert f"{bad}: k1:" in err and "-1" in err
+    assert f"{folder / 'section7_line.yaml'}: controller.k1:" in err and "-1" in err
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("k2", 3.0, "controller.k2: differs from section7_setpoint.yaml (value: 3.0)"),
+    ("script", {"kind": "constant", "v_d": 1.0, "w_d": 0.0},
+     "guidance.script: the random case needs a random script"),
+])
+def test_section7_scenarios_must_share_one_set_up(tmp_path, field, value, message):
+    def edit(case, data):
+        if case == "random":
+            (data["guidance"] if field == "script" else data["controller"])[field] = value
+
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        sim.load_section7(_copy_section7(tmp_path, edit))
+    assert sim.load_section7(_copy_section7(tmp_path / "ok")) == sim.Section7Config()

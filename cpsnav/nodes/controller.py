@@ -1,12 +1,14 @@
 """Controller node: reference (24), tracking errors (25) and the command (35).
 
-State: the reference pose (x_d, y_d, theta_d) (robot.start at t = 0), the latest Desired
-(v_d = w_d = 0 before any) and the latest Odometry (robot.start before any).
+State: the reference pose (x_d, y_d, theta_d) (controller.reference_start at t = 0, or
+robot.start), the latest Desired (v_d = w_d = 0 before any) and the latest Odometry
+(robot.start before any).
 Inputs: `desired` (Desired), `odom` (Odometry). Outputs at every step t: `cmd` (Command v, w)
 and `reference` (Reference: the pose at t and the (v_d, w_d) that drives it from t on).
-Parameters: config.controller (kind, gains, rate_hz), config.robot.start, and the receiver
-policy of the edge into `desired` (hold by default; `zero`/`hold_then_zero` stop the reference
-once the newest Desired is older than timeout_s, e.g. when the depth link is down).
+Parameters: config.controller (kind, gains, rate_hz, reference_start), config.robot.start,
+and the receiver policy of the edge into `desired` (hold by default; `zero`/`hold_then_zero`
+stop the reference once the newest Desired is older than timeout_s, e.g. when the depth link
+is down).
 
 Step t: integrate (24) from the previous step to t with the desired in force, then take the
 newest inputs, compute (25) from the odometry pose and the command of make_controller.
@@ -32,7 +34,8 @@ class ControllerNode(PureNode):
         super().__init__(config.controller.rate_hz)
         self.controller = make_controller(config.controller)
         start = config.robot.start
-        self.reference = ReferenceGenerator(start.x, start.y, start.theta)
+        ref = config.controller.reference_start or start
+        self.reference = ReferenceGenerator(ref.x, ref.y, ref.theta)
         self.desired: Desired | None = None
         self._policy = ReceiverPolicy(receiver(config, self.KIND, "desired"), zero=(0.0, 0.0))
         self._speeds = (0.0, 0.0)

@@ -4,17 +4,25 @@ State: the newest frame used so far (to tell a new frame from none). Inputs: `fr
 (DepthFrame). Outputs: `desired` (Desired: v_d (4), w_d (2)/(3), x_c (11), facing) at a step
 when a new frame arrived since the previous step; nothing when none did (a lost frame: the
 controller keeps the desired it has). Parameters: config.guidance, config.sensor (the camera
-the frames come from), config.robot.width.
+the frames come from), config.robot.width. With config.guidance.script (Section VII's cases)
+it ignores the frames and emits the scripted (v_d, w_d) at t at every step (x_c = 0).
 """
 
 import numpy as np
 
-from cpsnav.config import ScenarioConfig
+from cpsnav.config import ConstantScript, RandomScript, ScenarioConfig
+from cpsnav.control.paths import Speeds, constant_path, random_path
 from cpsnav.guidance import Guidance
 from cpsnav.messages import DepthFrame, Desired
 from cpsnav.nodes.base import PureNode
 from cpsnav.runtime.node import Delivery, Emit, seconds
 from cpsnav.sensing import DepthCamera
+
+
+def _path(script: ConstantScript | RandomScript) -> Speeds:
+    if isinstance(script, ConstantScript):
+        return constant_path(script.v_d, script.w_d)
+    return random_path(script.seed)
 
 
 class GuidanceNode(PureNode):
@@ -28,9 +36,13 @@ class GuidanceNode(PureNode):
         self.guidance = Guidance(config.guidance, camera, robot_width=config.robot.width)
         self._shape = camera.shape
         self.frame: DepthFrame | None = None
+        self.script = None if config.guidance.script is None else _path(config.guidance.script)
 
     def step(self, t_ns: int, inbox: list[Delivery], rng: np.random.Generator) -> list[Emit]:
         self.advance(t_ns)
+        if self.script is not None:
+            vd, wd, _ = self.script(seconds(t_ns))
+            return [Emit("desired", Desired(seconds(t_ns), vd, wd, 0.0, False))]
         frames = []
         for frame in self.read(inbox)["frame"]:
             if frame.depth_mm.shape == self._shape:

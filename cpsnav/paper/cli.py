@@ -10,7 +10,7 @@ def _run(name: str):
     def handler(args: argparse.Namespace) -> int:
         module = importlib.import_module(f"cpsnav.paper.{name}")
         if name == "sim":
-            setup = module.load_section7(args.config or module.SECTION7)
+            setup = module.load_section7(args.configs or module.SECTION7_DIR)
             table = module.run(Path(args.out), setup)
         else:
             table = module.run(Path(args.out))
@@ -32,6 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         p = which.add_parser(name, help=text, description=text)
         p.add_argument("--out", required=True, help="output folder for figures and JSON")
         if name == "sim":
-            p.add_argument("--config", help="Section VII set-up (default: the repository's "
-                           "configs/paper/section7.yaml)")
+            p.add_argument("--configs", metavar="DIR",
+                           help="folder of the cases' scenarios section7_<case>.yaml, whose "
+                                "set-up the simulations take (default: configs/paper)")
         p.set_defaults(handler=_run(name))

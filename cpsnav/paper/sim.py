@@ -2,18 +2,20 @@
 two Fig. 21 baselines (Kanayama 1990, and an SMC on the surfaces NOTES.md attributes to Yang &
 Kim 1999, not checked against that paper: see cpsnav/control/yang_kim.py).
 
-Set-up (Section VII, NOTES.md; configs/paper/section7.yaml, a Section7Config): robot
+Set-up (Section VII, NOTES.md; read from the cases' process-graph scenarios
+configs/paper/section7_<case>.yaml into a Section7Config, so both versions share it): robot
 q(0) = [3, -3, -1]; reference (24) starting at the origin with heading 0 (the paper does not
 say; this is ours); v(0) = w(0) = 0; k1 = 5, k2 = 2; no actuator limits. Cases: set point
 (v_d = w_d = 0), line (v_d = 2, w_d = 0), circle (v_d = 2, w_d = 1), random:
 v_d(t) = 1 + 0.5 sin(f0 t + p0), w_d(t) = sum of three sines, amplitudes in [0.1, 0.4] rad/s,
 frequencies in [0.2, 1.0] rad/s and phases drawn from np.random.default_rng(random_path_seed)
-(smooth, with analytic dv_d/dt).
+(smooth, with analytic dv_d/dt; cpsnav.control.paths).
 
-Integration: robot (1) and reference (24) together, classic RK4 at 1 kHz. Memoryless laws (the
+Integration: robot (1) and reference (24) together, classic RK4 at the scenarios' plant rate
+(1 kHz). Memoryless laws (the
 SMC, Kanayama) are evaluated at every RK4 stage, so the loop is continuous-time as in the paper
 (v(0) = w(0) = 0 then has no effect: the command is a function of the state). Yang & Kim is
-stateful (its v is an integrator), so it runs as a 1 kHz zero-order hold with its v(0) = 0.
+stateful (its v is an integrator), so it runs as a zero-order hold at that rate, v(0) = 0.
 
 Reported per case: |x_e|, |y_e|, |theta_e| at the end (theta_e wrapped to [-pi, pi) for the
 report), sliding_time_s = the time from which |s1| and |s2| of the paper's surfaces (28) stay
@@ -23,14 +25,14 @@ at the end, final z1 (37), peak |v| and |w|.
 """
 
 import math
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 from pydantic import Field
 
 from cpsnav.atomic import write_json_atomic
-from cpsnav.configbase import Strict, read_mapping, validate_model
+from cpsnav.config import ConstantScript, ScenarioConfig, load_scenario
+from cpsnav.configbase import Strict
 from cpsnav.control import (
     KanayamaController,
     SwitchingSMC,
@@ -38,19 +40,16 @@ from cpsnav.control import (
     surfaces,
     tracking_error,
 )
+from cpsnav.control.paths import Speeds, constant_path, random_path
+from cpsnav.errors import ConfigError
 from cpsnav.model import wrap_angle
 
-SECTION7 = Path(__file__).resolve().parents[2] / "configs" / "paper" / "section7.yaml"
+SECTION7_DIR = Path(__file__).resolve().parents[2] / "configs" / "paper"
 SLIDING_TOL = 1e-3
 CONVERGED_TOL = 1e-3
 CASES = ("setpoint", "line", "circle", "random")
 CONTROLLERS = ("switching_smc", "kanayama", "yang_kim")
 Triple = tuple[float, float, float]
-
-
-class ConstantSpeeds(Strict):
-    v_d: float
-    w_d: float
 
 
 class Section7Config(Strict):
@@ -62,42 +61,63 @@ class Section7Config(Strict):
     k2: float = Field(2.0, gt=0)
     dt_s: float = Field(1e-3, gt=0)
     duration_s: float = Field(20.0, gt=0)
-    setpoint: ConstantSpeeds = ConstantSpeeds(v_d=0.0, w_d=0.0)
-    line: ConstantSpeeds = ConstantSpeeds(v_d=2.0, w_d=0.0)
-    circle: ConstantSpeeds = ConstantSpeeds(v_d=2.0, w_d=1.0)
+    setpoint: ConstantScript = ConstantScript(v_d=0.0, w_d=0.0)
+    line: ConstantScript = ConstantScript(v_d=2.0, w_d=0.0)
+    circle: ConstantScript = ConstantScript(v_d=2.0, w_d=1.0)
     random_path_seed: int = Field(7, ge=0)
 
 
-def load_section7(path: str | Path = SECTION7) -> Section7Config:
-    """Read and validate a Section VII file; ConfigError with file, field path and value."""
-    return validate_model(Section7Config, str(path), read_mapping(path))
+def section7_files(directory: str | Path = SECTION7_DIR) -> dict[str, Path]:
+    """The process-graph scenario of each case: `directory`/section7_<case>.yaml."""
+    return {case: Path(directory) / f"section7_{case}.yaml" for case in CASES}
 
 
-Speeds = Callable[[float], tuple[float, float, float]]  # t -> (v_d, w_d, dv_d/dt)
+def _shared(config: ScenarioConfig) -> dict[str, object]:
+    """The fields the four Section VII scenarios must agree on, by field path."""
+    robot, ctrl = config.robot, config.controller
+    return {"robot.start": robot.start, "robot.plant_rate_hz": robot.plant_rate_hz,
+            "robot.limits.enabled": robot.limits.enabled, "controller.k1": ctrl.k1,
+            "controller.k2": ctrl.k2, "controller.reference_start": ctrl.reference_start,
+            "run.duration_s": config.run.duration_s}
 
 
-def random_path(seed: int) -> Speeds:
-    """Smooth seeded (v_d, w_d): v_d = 1 + 0.5 sin(f0 t + p0), w_d = sum of three sines."""
-    rng = np.random.default_rng(seed)
-    f0, p0 = rng.uniform(0.2, 1.0), rng.uniform(0.0, 2.0 * math.pi)
-    amps = rng.uniform(0.1, 0.4, 3)
-    freqs = rng.uniform(0.2, 1.0, 3)
-    phases = rng.uniform(0.0, 2.0 * math.pi, 3)
-    terms = [(float(a), float(f), float(p)) for a, f, p in zip(amps, freqs, phases, strict=True)]
-
-    def speeds(t: float) -> tuple[float, float, float]:
-        vd = 1.0 + 0.5 * math.sin(f0 * t + p0)
-        wd = sum(a * math.sin(f * t + p) for a, f, p in terms)
-        return vd, wd, 0.5 * f0 * math.cos(f0 * t + p0)
-
-    return speeds
+def load_section7(directory: str | Path = SECTION7_DIR) -> Section7Config:
+    """The set-up of the four cases from their scenarios (section7_files): robot and
+    reference start, gains, duration, dt = 1 / robot.plant_rate_hz and each case's scripted
+    guidance. ConfigError naming the file, field path and value when a file is invalid,
+    when the files disagree, or when the robot has actuator limits (the ODE has none)."""
+    files = section7_files(directory)
+    configs = {case: load_scenario(path) for case, path in files.items()}
+    first = _shared(configs["setpoint"])
+    for case, config in configs.items():
+        for field, value in _shared(config).items():
+            if value != first[field]:
+                raise ConfigError(f"{files[case]}: {field}: differs from "
+                                  f"{files['setpoint'].name} (value: {value!r})")
+        script, kind = config.guidance.script, "random" if case == "random" else "constant"
+        if script is None or script.kind != kind:
+            raise ConfigError(f"{files[case]}: guidance.script: the {case} case needs a "
+                              f"{kind} script (value: {script!r})")
+    if first["robot.limits.enabled"]:
+        raise ConfigError(f"{files['setpoint']}: robot.limits.enabled: the continuous-time "
+                          "reproduction has no actuator limits (value: True)")
+    robot = first["robot.start"]
+    ref = first["controller.reference_start"] or robot
+    return Section7Config(
+        robot_start=(robot.x, robot.y, robot.theta), reference_start=(ref.x, ref.y, ref.theta),
+        k1=first["controller.k1"], k2=first["controller.k2"],
+        dt_s=1.0 / first["robot.plant_rate_hz"], duration_s=first["run.duration_s"],
+        setpoint=configs["setpoint"].guidance.script, line=configs["line"].guidance.script,
+        circle=configs["circle"].guidance.script,
+        random_path_seed=configs["random"].guidance.script.seed,
+    )
 
 
 def case_speeds(case: str, setup: Section7Config) -> Speeds:
     if case == "random":
         return random_path(setup.random_path_seed)
     speeds = getattr(setup, case)
-    return lambda t: (speeds.v_d, speeds.w_d, 0.0)
+    return constant_path(speeds.v_d, speeds.w_d)
 
 
 def make(name: str, setup: Section7Config) -> SwitchingSMC | KanayamaController | YangKimSMC:
