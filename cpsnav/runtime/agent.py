@@ -25,7 +25,6 @@ on stderr (the launcher reports it with the node's name).
 """
 
 import argparse
-import dataclasses
 import logging
 import queue
 import signal
@@ -74,7 +73,7 @@ class Pending:
     def add(self, items: list[wire.Item], chunks: list[bytes],
             fates: list[wire.FateItem]) -> None:
         shift = len(self._items)
-        self._fates += [dataclasses.replace(f, emit=f.emit + shift) for f in fates]
+        self._fates += [f._replace(emit=f.emit + shift) for f in fates]
         self._items += items
         self._chunks += chunks
 

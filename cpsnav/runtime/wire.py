@@ -29,6 +29,7 @@ import math
 import struct
 import time
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from cpsnav.errors import MessageError
 from cpsnav.runtime.ports import PORT_TYPES
@@ -38,10 +39,10 @@ PORTS: tuple[str, ...] = tuple(PORT_TYPES)  # port ids on the wire: positions he
 PORT_IDS = {port: i for i, port in enumerate(PORTS)}
 
 
-@dataclass(frozen=True)
-class Item:
+class Item(NamedTuple):
     """One emit in a batch: port, the time of the step that emitted it, its seq (per (node,
-    port)) and its byte length in the batch payload."""
+    port)) and its byte length in the batch payload. (Named tuples: thousands per run are
+    built and re-pointed, several times cheaper than frozen dataclasses.)"""
 
     port: str
     t_ns: int
@@ -94,8 +95,7 @@ class EmitHeader:
         return self._S.pack(EMIT, self.t_ns, self.seq, self.wall_ns)
 
 
-@dataclass(frozen=True)
-class FateItem:
+class FateItem(NamedTuple):
     """One edge decision in a batch: the edge (its index in the config's edge list), the emit
     of the batch it decided on, and the FateRecord's fields (t_deliver None: NaN on the wire)."""
 
