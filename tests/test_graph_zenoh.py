@@ -11,6 +11,7 @@ import subprocess
 import sys
 import threading
 import time
+import types
 from pathlib import Path
 
 import pytest
@@ -113,6 +114,34 @@ def test_probes_time_a_raw_zenoh_hop_beside_every_bus_hop_and_change_nothing(inp
     for link, hops in bus.items():  # one probe per batch (the last may beat its batch home)
         assert hops["n"] > 0 and abs(raw[link]["n"] - hops["n"]) <= 1, link
         assert 0 < raw[link]["p50_ms"] < 1000
+    assert summary["raw_hop_malformed_dropped"] == 0
+
+
+class _Sample:
+    def __init__(self, key: str, data: bytes):
+        self.key_expr, self.payload = key, types.SimpleNamespace(to_bytes=lambda: data)
+
+
+def test_an_agent_times_probes_and_drops_and_counts_malformed_ones():
+    import zenoh
+
+    from channel.zenoh_session import open_session
+    from cpsnav.nodes import make_node
+    from cpsnav.runtime.agent import Agent
+
+    config = scenario(3)
+    with open_session() as session:
+        agent = Agent(session, make_node("controller", config), "controller", "t/probe", 3,
+                      ["guidance", "plant"], probe=True)
+        try:
+            sent = time.monotonic_ns()
+            agent._on_probe(_Sample("t/probe/probe/plant/batch", wire.PROBE.pack(sent)))
+            agent._on_probe(_Sample("t/probe/probe/plant/batch", b"short"))
+            assert isinstance(agent.probes["batch"], zenoh.Publisher)
+        finally:
+            agent.close()
+    assert len(agent.probe_ns["plant"]) == 1 and 0 <= agent.probe_ns["plant"][0] < 10**10
+    assert agent.probe_ns["guidance"] == [] and agent.probes_malformed == 1
 
 
 def test_two_runs_at_once_do_not_hear_each_other(inproc_hashes, tmp_path):
@@ -240,3 +269,5 @@ def test_realtime_over_zenoh_reports_latency(tmp_path):
     jitter = summary["control_period_jitter_ms"]
     assert jitter["n"] >= 2.5 * CONTROLLER_HZ - 1
     assert jitter["p99_ms"] >= jitter["p50_ms"] >= 0
+    dropped = {n: t["malformed_dropped"] for n, t in summary["step_timing_ms"].items()}
+    assert dropped == dict.fromkeys(("controller", "guidance", "monitor", "plant", "sensor"), 0)

@@ -15,6 +15,9 @@ liveliness token `<prefix>/alive/<kind>` (ready).
   steps, and a bulk of them every BULK_NS of sim time; then it waits for the next upstream
   batch (a node no other node waits on reads the bulks). When it has run its last step it
   publishes a report (the one-way latency of every batch it received, its compute time).
+- `--probe` (lockstep, for benchmarks/graph_speed.py): before each batch the agent also puts
+  a raw 8-byte stamp on the same session (cpsnav.runtime.wire PROBE), and its report gives
+  the one-way latency of its upstream nodes' probes beside that of their batches.
 - realtime: after `start` (t0 on the shared monotonic clock), step k runs at t0 plus its
   step time (cpsnav.runtime.node.step_time) with the arrivals since the previous step as
   its inbox; at `stop` it publishes a report (per-port latency, lateness and period jitter
@@ -117,7 +120,8 @@ class Agent:
                                                 for up in upstream)
         )]
         self.probe_ns: dict[str, list[int]] = {up: [] for up in upstream} if probe else {}
-        self.probes = {}
+        self.probes_malformed = 0
+        self.probes: dict[str, zenoh.Publisher] = {}
         if probe:
             on_probe = zenoh.handlers.Callback(self._on_probe, indirect=False)
             self._subs += [session.declare_subscriber(wire.probe_key(prefix, up, stream),
@@ -136,7 +140,11 @@ class Agent:
 
     def _on_probe(self, sample: zenoh.Sample) -> None:
         arrival = time.monotonic_ns()
-        (sent,) = wire.PROBE.unpack(sample.payload.to_bytes())
+        data = sample.payload.to_bytes()
+        if len(data) != wire.PROBE.size:
+            self.probes_malformed += 1  # dropped and counted, like any malformed message
+            return
+        (sent,) = wire.PROBE.unpack(data)
         self.probe_ns[wire.split_key(str(sample.key_expr))[0]].append(arrival - sent)
 
     def _on_hub(self, sample: zenoh.Sample) -> None:
@@ -198,7 +206,7 @@ class Agent:
             else:
                 raise ProtocolError(f"{self.kind}: unexpected {type(head).__name__} on {key}")
         report = {"node": self.kind, "steps": sched.next, "hop_ns": hops, "busy_ns": busy,
-                  "probe_ns": self.probe_ns}
+                  "probe_ns": self.probe_ns, "probes_malformed": self.probes_malformed}
         self.pubs["report"].put(wire.encode_report(report), attachment=wire.ReportHeader().pack())
         while not self.stop.is_set():  # until stop: late batches of upstream nodes are ignored
             item = self._next(_POLL_S)

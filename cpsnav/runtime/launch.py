@@ -12,6 +12,12 @@ runs, and shuts the agents down (stop, SIGINT, SIGTERM, SIGKILL). An agent that 
 Ctrl-C (SIGINT) or SIGTERM end the run with status "aborted" and an error naming the
 cause; what was recorded is kept. A live status line (~4 Hz, `\\r`) on stderr shows sim
 time, real-time factor, losses and the monitor's state.
+
+Measurements in the summary (wall clock, never hashed): zenoh runs add startup_s and
+recorder_cpu_s; zenoh lockstep bus_hop_ms and bus_hop_ms_by_link (one-way latency of each
+batch to each downstream agent), agent_busy_s and, with `probe`, raw_hop_ms(_by_link) and
+raw_hop_malformed_dropped; zenoh realtime link_latency_ms, step_timing_ms and
+control_period_jitter_ms.
 """
 
 import os
@@ -275,6 +281,8 @@ def _lockstep(config, recorder, inbox, pubs, agents, line: StatusLine, timing: d
             timing[f"{name}_ms"] = summarize_ns([h for h in hops.values() for h in h])
             timing[f"{name}_ms_by_link"] = {link: summarize_ns(h)
                                             for link, h in sorted(hops.items())}
+    if "raw_hop_ms" in timing:
+        timing["raw_hop_malformed_dropped"] = sum(r["probes_malformed"] for r in reports.values())
     timing["agent_busy_s"] = {n: r["busy_ns"] / 1e9 for n, r in sorted(reports.items())}
     missing = sorted(set(NODE_PORTS) - set(reports))
     if missing:

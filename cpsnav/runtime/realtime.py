@@ -153,6 +153,7 @@ def _figures(config: ScenarioConfig, reports: dict[str, dict]) -> dict[str, Any]
         # |interval between consecutive steps - period| = change of lateness
         jitter = [abs(b - a) for a, b in zip(lateness[:-1], lateness[1:], strict=True)]
         steps[node] = {"steps": r.get("steps"), "lateness": summarize_ns(lateness),
-                       "period_jitter": summarize_ns(jitter), "period_ms": period / 1e6}
+                       "period_jitter": summarize_ns(jitter), "period_ms": period / 1e6,
+                       "malformed_dropped": r.get("malformed", 0)}
     return {"link_latency_ms": latency, "step_timing_ms": steps,
             "control_period_jitter_ms": steps.get("controller", {}).get("period_jitter")}
