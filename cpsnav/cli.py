@@ -1,6 +1,7 @@
 """The `cpsnav` command line. Each command group registers its own sub-commands."""
 
 import argparse
+import os
 import sys
 
 from cpsnav.errors import ConfigError, CpsnavError
@@ -35,6 +36,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("cpsnav: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # output piped into a reader that quit (`head`); results are written
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no error at exit
+        return 1
 
 
 if __name__ == "__main__":

@@ -45,3 +45,30 @@ def test_disabled_writes_nothing():
     line.update(force=True)
     line.close()
     assert log.getvalue() == ""
+
+
+class ClosedPipe(Terminal):
+    def write(self, text: str) -> int:
+        raise BrokenPipeError(32, "Broken pipe")
+
+
+def test_a_closed_stderr_silences_the_line_and_the_run_goes_on(tmp_path):
+    line = StatusLine(FakeRecorder(), 30.0, True, stream=ClosedPipe())
+    line.update(force=True)
+    line.close()
+    assert not line.enabled
+
+
+def test_cpsnav_run_with_its_output_piped_into_head_still_writes_the_summary(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    config = Path(__file__).resolve().parent.parent / "configs/paper/fig19_random_loss.yaml"
+    out = tmp_path / "run"
+    cmd = (f"{sys.executable} -m cpsnav.cli run {config} --transport inproc --duration 3 "
+           f"--out {out} 2>&1 | head -c 1")
+    done = subprocess.run(["bash", "-o", "pipefail", "-c", cmd], capture_output=True,
+                          timeout=120)
+    assert done.stdout and json.loads((out / "summary.json").read_text())["status"] == "completed"

@@ -84,19 +84,23 @@ class StatusLine:
         if not self.enabled or (not force and now - self._last < self._every):
             return
         self._last = now
-        if self._tty:
-            self.stream.write("\r" + self.text() + "\033[K")
-        else:
-            self.stream.write(self.text() + "\n")
-        self.stream.flush()
+        self._write("\r" + self.text() + "\033[K" if self._tty else self.text() + "\n")
         self._shown = True
 
     def close(self) -> None:
         if self._shown:
             self.update(force=True)
             if self._tty:
-                self.stream.write("\n")
+                self._write("\n")
+
+    def _write(self, text: str) -> None:
+        if not self.enabled:
+            return
+        try:
+            self.stream.write(text)
             self.stream.flush()
+        except OSError:  # e.g. stderr piped into `head`: the run goes on without the line
+            self.enabled = False
 
 
 def run(config: ScenarioConfig, out_dir: Path, status: bool = True,
