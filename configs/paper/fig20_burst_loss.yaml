@@ -4,9 +4,9 @@
 # (the paper's assumption: receiver hold; `receiver: {kind: hold_then_zero, timeout_s: 0.6}` on
 # that edge would be the P3-DX driver's watchdog). The monitor checks (56)-(57) during each
 # hold (Fig. 20 f-g). The depth link is wireless but lossless here.
-# Course: as fig18_no_loss.yaml; the avoidance manoeuvres (about 6.3-7.1 s, 12.7-14.2 s) fall
+# Course: as fig18_no_loss.yaml; the avoidance manoeuvres (about 6.4-7.3 s, 12.9-14.2 s) fall
 # outside the bursts, so each hold happens on a straight stretch. Collision-free with
-# `cpsnav run` (seed 1, both transports; clearance 0.135 m).
+# `cpsnav run` (seed 1, both transports; clearance 0.117 m).
 name: fig20_burst_loss
 world:
   obstacles:
