@@ -151,13 +151,17 @@ def main() -> None:
         np.save(args.paced_pings, raw_ping_pong(10**7, pause_s=0.002, stop=stop))
         return
     with tempfile.TemporaryDirectory() as tmp:
+        progress(f"raw ping-pong on the idle machine ({args.pings} pings)")
         idle = raw_ping_pong(args.pings)
         runs = {"inproc": [], "zenoh": []}
         for i in range(args.repeat):
             for transport in runs:
-                runs[transport].append(
-                    graph_run(transport, args.duration, Path(tmp) / f"{transport}{i}"))
+                summary = graph_run(transport, args.duration, Path(tmp) / f"{transport}{i}")
+                runs[transport].append(summary)
+                progress(f"run {i + 1}/{args.repeat} {transport}: RTF "
+                         f"{summary['real_time_factor']:.2f}")
         probed, paced = probed_run(args.duration, Path(tmp))
+        progress(f"probed zenoh run: RTF {probed['real_time_factor']:.2f}")
     best = {t: max(rs, key=lambda s: s["real_time_factor"]) for t, rs in runs.items()}
     z, ip = best["zenoh"], best["inproc"]
     if len({z["content_hash"], ip["content_hash"], probed["content_hash"]}) != 1:
@@ -215,6 +219,10 @@ def probed_run(duration: float | None, tmp: Path) -> tuple[dict, np.ndarray]:
     rows = np.load(pings)
     window = (rows[:, 0] >= start) & (rows[:, 0] <= start + 1e9 * summary["wall_time_s"])
     return summary, rows[window]
+
+
+def progress(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
 
 
 def legs(r: np.ndarray) -> np.ndarray:

@@ -12,10 +12,10 @@ frequencies in [0.2, 1.0] rad/s and phases drawn from np.random.default_rng(rand
 (smooth, with analytic dv_d/dt; cpsnav.control.paths).
 
 Integration: robot (1) and reference (24) together, classic RK4 at the scenarios' plant rate
-(1 kHz). Memoryless laws (the
-SMC, Kanayama) are evaluated at every RK4 stage, so the loop is continuous-time as in the paper
-(v(0) = w(0) = 0 then has no effect: the command is a function of the state). Yang & Kim is
-stateful (its v is an integrator), so it runs as a zero-order hold at that rate, v(0) = 0.
+(1 kHz). Memoryless laws (the SMC, Kanayama) are evaluated at every RK4 stage, so the loop is
+continuous-time as in the paper (v(0) = w(0) = 0 then has no effect: the command is a
+function of the state). Yang & Kim is stateful (its v is an integrator), so it runs as a
+zero-order hold at that rate, v(0) = 0.
 
 Reported per case: |x_e|, |y_e|, |theta_e| at the end (theta_e wrapped to [-pi, pi) for the
 report), sliding_time_s = the time from which |s1| and |s2| of the paper's surfaces (28) stay
