@@ -3,12 +3,15 @@
 `random_path(seed)`: v_d = 1 + 0.5 sin(f0 t + p0), w_d = sum of three sines with amplitudes in
 [0.1, 0.4] rad/s, frequencies in [0.2, 1.0] rad/s and phases drawn from
 np.random.default_rng(seed); smooth, with an analytic dv_d/dt. `constant_path(v_d, w_d)`.
+`script_path(script)`: the path a scenario's guidance.script names.
 """
 
 import math
 from collections.abc import Callable
 
 import numpy as np
+
+from cpsnav.config import ConstantScript, RandomScript
 
 Speeds = Callable[[float], tuple[float, float, float]]  # t -> (v_d, w_d, dv_d/dt)
 
@@ -32,3 +35,9 @@ def random_path(seed: int) -> Speeds:
         return vd, wd, 0.5 * f0 * math.cos(f0 * t + p0)
 
     return speeds
+
+
+def script_path(script: ConstantScript | RandomScript) -> Speeds:
+    if isinstance(script, ConstantScript):
+        return constant_path(script.v_d, script.w_d)
+    return random_path(script.seed)

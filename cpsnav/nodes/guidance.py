@@ -10,19 +10,13 @@ it ignores the frames and emits the scripted (v_d, w_d) at t at every step (x_c 
 
 import numpy as np
 
-from cpsnav.config import ConstantScript, RandomScript, ScenarioConfig
-from cpsnav.control.paths import Speeds, constant_path, random_path
+from cpsnav.config import ScenarioConfig
+from cpsnav.control.paths import script_path
 from cpsnav.guidance import Guidance
 from cpsnav.messages import DepthFrame, Desired
 from cpsnav.nodes.base import PureNode
 from cpsnav.runtime.node import Delivery, Emit, seconds
 from cpsnav.sensing import DepthCamera
-
-
-def _path(script: ConstantScript | RandomScript) -> Speeds:
-    if isinstance(script, ConstantScript):
-        return constant_path(script.v_d, script.w_d)
-    return random_path(script.seed)
 
 
 class GuidanceNode(PureNode):
@@ -36,7 +30,8 @@ class GuidanceNode(PureNode):
         self.guidance = Guidance(config.guidance, camera, robot_width=config.robot.width)
         self._shape = camera.shape
         self.frame: DepthFrame | None = None
-        self.script = None if config.guidance.script is None else _path(config.guidance.script)
+        script = config.guidance.script
+        self.script = None if script is None else script_path(script)
 
     def step(self, t_ns: int, inbox: list[Delivery], rng: np.random.Generator) -> list[Emit]:
         self.advance(t_ns)

@@ -31,7 +31,7 @@ import numpy as np
 from pydantic import Field
 
 from cpsnav.atomic import write_json_atomic
-from cpsnav.config import ConstantScript, ScenarioConfig, load_scenario
+from cpsnav.config import ConstantScript, RandomScript, ScenarioConfig, load_scenario
 from cpsnav.configbase import Strict
 from cpsnav.control import (
     KanayamaController,
@@ -40,7 +40,7 @@ from cpsnav.control import (
     surfaces,
     tracking_error,
 )
-from cpsnav.control.paths import Speeds, constant_path, random_path
+from cpsnav.control.paths import Speeds, script_path
 from cpsnav.errors import ConfigError
 from cpsnav.model import wrap_angle
 
@@ -115,9 +115,8 @@ def load_section7(directory: str | Path = SECTION7_DIR) -> Section7Config:
 
 def case_speeds(case: str, setup: Section7Config) -> Speeds:
     if case == "random":
-        return random_path(setup.random_path_seed)
-    speeds = getattr(setup, case)
-    return constant_path(speeds.v_d, speeds.w_d)
+        return script_path(RandomScript(seed=setup.random_path_seed))
+    return script_path(getattr(setup, case))
 
 
 def make(name: str, setup: Section7Config) -> SwitchingSMC | KanayamaController | YangKimSMC:
