@@ -32,15 +32,15 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from channel.zenoh_session import (
+from cpsnav.config import load_scenario
+from cpsnav.launch import run
+from cpsnav.zenoh_session import (
     close_quietly,
     endpoint,
     free_port,
     loopback_config,
     wait_for_liveliness,
 )
-from cpsnav.config import load_scenario
-from cpsnav.runtime.launch import run
 
 CONFIG = Path(__file__).resolve().parent.parent / "configs/paper/fig20_burst_loss.yaml"
 RTF_TARGET, RATIO_TARGET, HOP_TARGET = 10.0, 0.67, 2.0

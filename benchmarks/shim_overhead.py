@@ -30,7 +30,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from channel.zenoh_session import TokenWatch, endpoint, free_port, open_session  # noqa: E402
+from cpsnav.zenoh_session import TokenWatch, endpoint, free_port, open_session  # noqa: E402
 
 MODES = ("direct", "relay", "shim")
 WARMUP = 0xFFFFFFFF

@@ -8,15 +8,20 @@ import os
 import re
 from typing import Annotated
 
-from pydantic import Field, ValidationError, field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
 
-from channel.delay import ConstantDelay, DelaySpec
-from channel.specs import LossSpec, check_shared_radios
-from channel.timing import NoRate, RateSpec, ReceiverSpec
-from cpsnav.configbase import Strict, format_validation_error, read_mapping
-from cpsnav.errors import ConfigError
+from channel.specs import (
+    ConstantDelay,
+    DelaySpec,
+    LossSpec,
+    NoRate,
+    RateSpec,
+    ReceiverSpec,
+    check_shared_radios,
+)
+from cpsnav.configbase import Strict, read_mapping, validate
+from cpsnav.endpoints import check_endpoint
 
-_ENDPOINT = re.compile(r"^(tcp|udp)/127\.0\.0\.1:(\d{1,5})$")
 _KEY_CHUNK = re.compile(r"^[^*$#?\s]+$")
 _NAME = re.compile(r"^[A-Za-z0-9_.>-]+$")
 
@@ -31,15 +36,11 @@ def check_key(key: str) -> str:
     return key
 
 
-def check_endpoint(endpoint: str, allow_port_zero: bool) -> str:
-    """A loopback Zenoh endpoint 'tcp/127.0.0.1:PORT' (nothing leaves this machine)."""
-    m = _ENDPOINT.match(endpoint)
-    low = 0 if allow_port_zero else 1
-    if not m or not low <= int(m.group(2)) <= 65535:
-        raise ValueError(
-            f"expected 'tcp/127.0.0.1:PORT' with PORT in [{low}, 65535], got {endpoint!r}"
-        )
-    return endpoint
+def check_link_name(name: str) -> str:
+    """A link name: letters, digits, '_', '.', '-', '>' (an edge's "a.b->c.d" qualifies)."""
+    if not _NAME.match(name):
+        raise ValueError(f"link names use letters, digits, '_', '.', '-', '>' only, got {name!r}")
+    return name
 
 
 class ChannelConfig(Strict):
@@ -54,7 +55,8 @@ class ChannelConfig(Strict):
 
 
 class LinkConfig(ChannelConfig):
-    """One directed link: messages on `source` are republished on `destination`."""
+    """One directed link of the shim: messages on `source` are republished on
+    `destination`, through the link's channel (the ChannelConfig fields)."""
 
     name: Annotated[str, Field(min_length=1)]
     source: str
@@ -63,9 +65,7 @@ class LinkConfig(ChannelConfig):
     @field_validator("name")
     @classmethod
     def _name_chars(cls, v: str) -> str:
-        if not _NAME.match(v):
-            raise ValueError(f"link names use letters, digits, '_', '.', '-', '>' only, got {v!r}")
-        return v
+        return check_link_name(v)
 
     @field_validator("source", "destination")
     @classmethod
@@ -81,7 +81,7 @@ class LinkConfig(ChannelConfig):
 
 class ZenohEndpoints(Strict):
     """Where the node's Zenoh session listens and connects (loopback only); with no `listen`
-    endpoint it listens on a port the OS picks (see `channel.zenoh_session`)."""
+    endpoint it listens on a port the OS picks (see cpsnav.zenoh_session)."""
 
     listen: list[str] = []
     connect: list[str] = []
@@ -137,10 +137,8 @@ class ShimConfig(Strict):
 
 
 def parse_shim_config(data: dict, source: str = "<shim config>") -> ShimConfig:
-    try:
-        return ShimConfig.model_validate(data)
-    except ValidationError as e:
-        raise ConfigError(format_validation_error(source, e)) from e
+    """Validate a shim config mapping; ConfigError with `source`, field path and value."""
+    return validate(ShimConfig, source, data)
 
 
 def load_shim_config(path: str | os.PathLike) -> ShimConfig:

@@ -3,7 +3,9 @@
 State: the link's sequence counter, the channel index (messages past the down-sampler, fed
 to the loss stack as its seq 0, 1, 2, ...), the down-sampler's state, the last send time and
 the FIFO horizon (the latest delivery time so far). Input: t_send (s, non-decreasing).
-Output: a `FateRecord`. Parameters: a `LinkConfig` and the run seed.
+Output: a `FateRecord`. Parameters: the link's name (it keys the random streams), its
+`ChannelConfig` and the run seed. This is the channel's single entry point: the lockstep
+buses and the shim build every Link this way.
 
 Per message, in order:
 1. the down-sampler may skip it: fate "dropped", state "rate" (the message never reaches the
@@ -17,24 +19,25 @@ Per message, in order:
 Everything is a function of (seed, link name, seq, and the send times), never of wall clock.
 """
 
-from channel.config import LinkConfig
+from channel.config import ChannelConfig
 from channel.delay import DelayModel
 from channel.loss import build_loss_stack
 from channel.records import RATE_STATE, FateRecord
-from channel.timing import NoRate, RateLimiter
+from channel.specs import NoRate
+from channel.timing import RateLimiter
 
 
 class Link:
     """Decides the fate of each message sent on one link: `send(t_send) -> FateRecord`."""
 
-    def __init__(self, config: LinkConfig, seed: int):
-        self.config = config
-        self.name = config.name
-        self._rate = None if isinstance(config.rate, NoRate) else RateLimiter(config.rate)
-        self._fifo = not config.reorder
-        self._deadline = config.deadline_s
-        self._loss = build_loss_stack(list(config.loss), seed, config.name)
-        self._delay = DelayModel(config.delay, seed, config.name)
+    def __init__(self, name: str, channel: ChannelConfig, seed: int):
+        self.name = name
+        self.channel = channel
+        self._rate = None if isinstance(channel.rate, NoRate) else RateLimiter(channel.rate)
+        self._fifo = not channel.reorder
+        self._deadline = channel.deadline_s
+        self._loss = build_loss_stack(list(channel.loss), seed, name)
+        self._delay = DelayModel(channel.delay, seed, name)
         self._seq = 0
         self._channel_index = 0
         self._t_last: float | None = None

@@ -6,7 +6,8 @@ For every configured link the shim subscribes to `source` and republishes each p
 unchanged (with its encoding, attachment and timestamp) on `destination`, at the delivery
 time the link decides, or not at all. Time and numbering:
 - t_send is, by default, the shim's monotonic clock relative to the shim's start, in
-  seconds; subclasses override `send_time` (cpsnav.runtime.realtime uses the emit's step time);
+  seconds; a `send_time(sample, now)` callback replaces it (cpsnav.runtime.realtime uses
+  the emit's step time);
 - seq is the shim's own per-link arrival counter: messages of one publisher reach one
   subscriber in order (DESIGN.md), so it equals the publisher's numbering.
 
@@ -15,10 +16,11 @@ served by one scheduler thread. FIFO holds per link: a message is published dire
 when none of its link is pending, and the heap orders by (t_deliver, arrival order).
 
 Readiness: a liveliness token `<prefix>/ready/<name>` is declared once every subscriber and
-publisher is. With `publish_fates`, each FateRecord goes out as JSON on
-`<prefix>/fates/<link>`. A message that cannot be handled (e.g. a DELETE sample) is counted
-and dropped, never fatal. SIGINT and SIGTERM close the session cleanly; the exit prints one
-JSON line with per-link counters; pending deliveries are abandoned (and counted).
+publisher is. Every FateRecord goes to the `on_fate(link, record)` callback when one is
+given, and with `publish_fates` out as JSON on `<prefix>/fates/<link>`. A message that
+cannot be handled (e.g. a DELETE sample) is counted and dropped, never fatal. SIGINT and
+SIGTERM close the session cleanly; the exit prints one JSON line with per-link counters;
+pending deliveries are abandoned (and counted).
 """
 
 import argparse
@@ -30,6 +32,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import zenoh
@@ -37,9 +40,9 @@ import zenoh
 from channel.config import LinkConfig, ShimConfig, load_shim_config, parse_shim_config
 from channel.link import Link
 from channel.records import FateRecord, LinkCounters
-from channel.zenoh_session import open_session
 from cpsnav.atomic import write_bytes_atomic
 from cpsnav.errors import ConfigError, MessageError
+from cpsnav.zenoh_session import open_session
 
 log = logging.getLogger("channel.shim")
 _WARN_EVERY_S = 1.0
@@ -61,12 +64,19 @@ class _Route:
 class Shim:
     """Relays samples on a session according to a ShimConfig. `start()`, then `stop()`."""
 
-    def __init__(self, config: ShimConfig, session: zenoh.Session, keep_records: bool = False):
+    def __init__(self, config: ShimConfig, session: zenoh.Session, keep_records: bool = False,
+                 on_fate: Callable[[str, FateRecord], None] | None = None,
+                 send_time: Callable[[zenoh.Sample, float], float] | None = None,
+                 t0: float | None = None):
+        """`on_fate(link, record)` gets every decision; `send_time(sample, now)` replaces
+        the arrival time as t_send; `t0` (monotonic s) is the clock's origin (now)."""
         self.config = config
         self.session = session
         self.records: list[FateRecord] | None = [] if keep_records else None
+        self._on_fate = on_fate
+        self._send_time = send_time
         self.malformed = 0
-        self._t0 = time.monotonic()
+        self._t0 = time.monotonic() if t0 is None else t0
         self._routes: list[_Route] = []
         self._subscribers: list[zenoh.Subscriber] = []
         self._token: zenoh.LivelinessToken | None = None
@@ -88,7 +98,8 @@ class Shim:
                 self.session.declare_publisher(c.fates_key(lc.name)) if c.publish_fates else None
             )
             route = _Route(
-                lc, Link(lc, c.seed), self.session.declare_publisher(lc.destination), fates
+                lc, Link(lc.name, lc, c.seed), self.session.declare_publisher(lc.destination),
+                fates
             )
             self._routes.append(route)
         self._thread.start()
@@ -132,7 +143,8 @@ class Shim:
             raise MessageError(f"unexpected {sample.kind} sample")
         with route.lock:
             t = self.now()
-            record = route.link.send(self.send_time(sample, t))
+            t_send = t if self._send_time is None else self._send_time(sample, t)
+            record = route.link.send(t_send)
             if record.fate == "delivered":
                 if route.pending == 0 and record.t_deliver <= t:
                     self._publish(route, sample)  # the latency-critical path: publish first
@@ -144,14 +156,12 @@ class Shim:
                         self._cond.notify()
             self._account(route, record)
 
-    def send_time(self, sample: zenoh.Sample, now: float) -> float:
-        """The t_send (s, shim clock) the link decides with: by default the arrival time."""
-        return now
-
     def _account(self, route: _Route, record: FateRecord) -> None:
         route.counters.add(record)
         if self.records is not None:
             self.records.append(record)
+        if self._on_fate is not None:
+            self._on_fate(route.config.name, record)
         if route.fates is not None:
             route.fates.put(json.dumps(record.to_dict()))
         if log.isEnabledFor(logging.DEBUG):

@@ -1,17 +1,20 @@
-"""Loss-model specs: the pydantic config of every loss model, discriminated by `kind`.
+"""Channel specs: the pydantic config of every channel model, each discriminated by `kind`:
+loss models, delay models, the sender's down-sampler (rate) and the receiver's policy.
 
-A spec holds parameters only; `channel.loss.build_loss` turns it into a `LossModel`, whose
-constructor validates again (so models built by hand are checked too). Probabilities are in
-[0, 1], times in seconds. Defaults follow iproute2's `tc netem` defaults where netem has the model.
+A spec holds parameters only; `channel.loss.build_loss` turns a loss spec into a `LossModel`,
+whose constructor validates again (so models built by hand are checked too),
+`channel.delay.DelayModel` and `channel.timing` the others. Probabilities are in [0, 1], times
+in seconds. Defaults follow iproute2's `tc netem` defaults where netem has the model.
 """
 
 import math
 from collections.abc import Mapping
+from statistics import NormalDist
 from typing import Annotated, Any, Literal
 
 from pydantic import Field, TypeAdapter, model_validator
 
-from cpsnav.configbase import Strict, parse_with
+from cpsnav.configbase import Strict, validate
 from cpsnav.errors import ConfigError
 
 Window = tuple[float, float]
@@ -157,12 +160,12 @@ LossSpec = Annotated[
     Field(discriminator="kind"),
 ]
 
-_ADAPTER: TypeAdapter = TypeAdapter(LossSpec)
+_LOSS: TypeAdapter = TypeAdapter(LossSpec)
 
 
 def parse_loss_spec(data: Any, source: str = "loss spec") -> LossSpec:
     """Validate a mapping as a LossSpec; ConfigError with field path and value otherwise."""
-    return parse_with(_ADAPTER, data, source)
+    return validate(_LOSS, source, data)
 
 
 def check_shared_radios(specs_by_link: Mapping[str, list[LossSpec]]) -> None:
@@ -179,3 +182,113 @@ def check_shared_radios(specs_by_link: Mapping[str, list[LossSpec]]) -> None:
                     f"radio {spec.radio!r}: links {first[0]!r} and {link!r} give different "
                     f"(mean_good_s, mean_bad_s): {first[1:]} vs {means}"
                 )
+
+
+# --- delay -------------------------------------------------------------------------------
+
+
+DelaySeconds = Annotated[float, Field(ge=0)]
+PositiveSeconds = Annotated[float, Field(gt=0)]
+STD_NORMAL = NormalDist()
+
+
+class ConstantDelay(Strict):
+    kind: Literal["constant"] = "constant"
+    base_s: DelaySeconds = 0.0
+
+    @property
+    def mean_s(self) -> float:
+        return self.base_s
+
+
+class UniformDelay(Strict):
+    kind: Literal["uniform"] = "uniform"
+    base_s: DelaySeconds = 0.0
+    jitter_s: PositiveSeconds
+
+    @property
+    def mean_s(self) -> float:
+        return self.base_s + self.jitter_s / 2
+
+
+class NormalDelay(Strict):
+    kind: Literal["normal"] = "normal"
+    base_s: DelaySeconds = 0.0
+    sigma_s: PositiveSeconds
+    max_s: PositiveSeconds | None = None
+
+    @model_validator(mode="after")
+    def _upper_above_base(self) -> "NormalDelay":
+        if self.max_s is not None and self.max_s <= self.base_s:
+            raise ValueError(f"max_s must be > base_s = {self.base_s}, got {self.max_s}")
+        return self
+
+    def bounds(self) -> tuple[float, float]:
+        """The standardised truncation bounds (a, b)."""
+        hi = math.inf if self.max_s is None else (self.max_s - self.base_s) / self.sigma_s
+        return -self.base_s / self.sigma_s, hi
+
+    @property
+    def mean_s(self) -> float:
+        a, b = self.bounds()
+        pdf = STD_NORMAL.pdf
+        mass = STD_NORMAL.cdf(b) - STD_NORMAL.cdf(a)
+        pdf_b = 0.0 if math.isinf(b) else pdf(b)
+        return self.base_s + self.sigma_s * (pdf(a) - pdf_b) / mass
+
+
+class ParetoDelay(Strict):
+    kind: Literal["pareto"] = "pareto"
+    base_s: DelaySeconds = 0.0
+    shape: Annotated[float, Field(gt=0)]
+    scale: PositiveSeconds
+
+    @property
+    def mean_s(self) -> float:
+        if self.shape <= 1:
+            return math.inf
+        return self.base_s + self.scale * self.shape / (self.shape - 1)
+
+
+DelaySpec = Annotated[
+    ConstantDelay | UniformDelay | NormalDelay | ParetoDelay, Field(discriminator="kind")
+]
+_DELAY: TypeAdapter = TypeAdapter(DelaySpec)
+
+
+def parse_delay_spec(data: object, source: str = "delay spec") -> DelaySpec:
+    """Validate a mapping as a DelaySpec; ConfigError naming the parameter and range otherwise."""
+    return validate(_DELAY, source, data)
+
+
+# --- rate and receiver ---------------------------------------------------------------------
+
+
+class NoRate(Strict):
+    kind: Literal["none"] = "none"
+
+
+class EveryN(Strict):
+    kind: Literal["every_n"] = "every_n"
+    n: Annotated[int, Field(ge=1)]
+
+
+class MaxHz(Strict):
+    kind: Literal["max_hz"] = "max_hz"
+    hz: Annotated[float, Field(gt=0)]
+
+
+RateSpec = Annotated[NoRate | EveryN | MaxHz, Field(discriminator="kind")]
+
+
+class ReceiverSpec(Strict):
+    kind: Literal["hold", "zero", "hold_then_zero"] = "hold"
+    timeout_s: Annotated[float, Field(gt=0)] | None = None
+
+    @model_validator(mode="after")
+    def _timeout_matches_kind(self) -> "ReceiverSpec":
+        if self.kind == "hold" and self.timeout_s is not None:
+            raise ValueError("timeout_s is not used by kind 'hold'; remove it")
+        if self.kind != "hold" and self.timeout_s is None:
+            raise ValueError(f"kind {self.kind!r} needs timeout_s > 0")
+        return self

@@ -7,40 +7,23 @@ non-decreasing). Output: pass or skip. Parameters, by `kind`:
 - max_hz: a message passes when at least 1/hz seconds (less 1 ns, for rounding of periodic
   send times) have elapsed since the last one that passed, measured on send time.
 
-ReceiverPolicy. State: none (pure). Inputs: time t, last delivered value and its time.
-Output: the value the receiver uses. Parameters: `kind` and `timeout_s`:
+ReceiverPolicy. State: none (pure). Inputs: time t (ns), last delivered value and its time.
+Output: the value the receiver uses. Parameters: a ReceiverSpec (`kind`, `timeout_s`):
 - hold: the last delivered value, however old.
-- zero: the last value while it is fresh (t - t_last <= timeout_s, typically one receiver
-  period), else the zero value.
-- hold_then_zero: hold, then the zero value once t - t_last > timeout_s (e.g. the P3-DX
-  driver's 0.6 s watchdog).
-Before anything was delivered every policy gives the zero value.
+- zero (the last value while it is fresh, typically one receiver period) and
+  hold_then_zero (e.g. the P3-DX driver's 0.6 s watchdog): the last value until
+  t_last + timeout_s, the zero value from then on (`zero_from`). Both kinds behave alike;
+  the names say what the timeout is for.
+Before anything was delivered every policy gives the zero value. This is the one home of
+hold-then-zero: the plant's watchdog and the controller's desired speeds both use it.
 """
 
-from typing import Annotated, Any, Literal
+from typing import Any
 
-from pydantic import Field, model_validator
-
-from cpsnav.configbase import Strict
+from channel.specs import EveryN, MaxHz, RateSpec, ReceiverSpec
+from cpsnav.node import NS_PER_S
 
 _TIME_SLACK_S = 1e-9
-
-
-class NoRate(Strict):
-    kind: Literal["none"] = "none"
-
-
-class EveryN(Strict):
-    kind: Literal["every_n"] = "every_n"
-    n: Annotated[int, Field(ge=1)]
-
-
-class MaxHz(Strict):
-    kind: Literal["max_hz"] = "max_hz"
-    hz: Annotated[float, Field(gt=0)]
-
-
-RateSpec = Annotated[NoRate | EveryN | MaxHz, Field(discriminator="kind")]
 
 
 class RateLimiter:
@@ -65,29 +48,21 @@ class RateLimiter:
         return True
 
 
-class ReceiverSpec(Strict):
-    kind: Literal["hold", "zero", "hold_then_zero"] = "hold"
-    timeout_s: Annotated[float, Field(gt=0)] | None = None
-
-    @model_validator(mode="after")
-    def _timeout_matches_kind(self) -> "ReceiverSpec":
-        if self.kind == "hold" and self.timeout_s is not None:
-            raise ValueError("timeout_s is not used by kind 'hold'; remove it")
-        if self.kind != "hold" and self.timeout_s is None:
-            raise ValueError(f"kind {self.kind!r} needs timeout_s > 0")
-        return self
-
-
 class ReceiverPolicy:
-    """What a receiver uses when data is missing: `value(t, last, t_last)`."""
+    """What a receiver uses when data is missing: `value(t_ns, last, t_last_ns)`."""
 
     def __init__(self, spec: ReceiverSpec, zero: Any = 0.0):
         self.spec = spec
         self.zero = zero
+        self._timeout_ns = None if spec.kind == "hold" else round(spec.timeout_s * NS_PER_S)
 
-    def value(self, t: float, last: Any, t_last: float | None) -> Any:
-        if last is None or t_last is None:
+    def zero_from(self, t_last_ns: int) -> int | None:
+        """The time (ns) from which the zero value replaces a value delivered at
+        `t_last_ns`; None for `hold`."""
+        return None if self._timeout_ns is None else t_last_ns + self._timeout_ns
+
+    def value(self, t_ns: int, last: Any, t_last_ns: int | None) -> Any:
+        if last is None or t_last_ns is None:
             return self.zero
-        if self.spec.kind == "hold" or t - t_last <= self.spec.timeout_s:
-            return last
-        return self.zero
+        off = self.zero_from(t_last_ns)
+        return last if off is None or t_ns < off else self.zero

@@ -6,12 +6,14 @@ Every model forbids unknown fields. `load_scenario` reads a YAML or JSON file an
 
 import math
 import os
+import re
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from channel.config import ChannelConfig
-from cpsnav.configbase import Strict, read_mapping, validate_model
+from cpsnav.configbase import Strict, read_mapping, validate
+from cpsnav.loader import is_import_path
 
 PositiveFloat = Annotated[float, Field(gt=0)]
 NonNegFloat = Annotated[float, Field(ge=0)]
@@ -174,13 +176,33 @@ class YangKimGains(Strict):
 
 
 class ControllerConfig(Strict):
+    """The tracking law: a built-in `kind`, or a user `law` ('package.module:Class' with
+    `command(xe, ye, te, vd, wd) -> (v, w)`, built as Class(**params)), which replaces it."""
+
     kind: Literal["switching_smc", "kanayama", "yang_kim"] = "switching_smc"
-    k1: PositiveFloat = 5.0  # (35), switching SMC
+    law: str | None = None
+    params: dict[str, Any] = {}
+    k1: PositiveFloat = 5.0  # (35), switching SMC; the monitor's (56)-(57) use them too
     k2: PositiveFloat = 2.0
     rate_hz: PositiveFloat = 10.0
     reference_start: Pose | None = None  # the reference (24) at t = 0; robot.start if null
     kanayama: KanayamaGains = KanayamaGains()
     yang_kim: YangKimGains = YangKimGains()
+
+    @field_validator("law")
+    @classmethod
+    def _law_syntax(cls, v: str | None) -> str | None:
+        if v is not None and not is_import_path(v):
+            raise ValueError(f"expected 'package.module:Class', got {v!r}")
+        return v
+
+    @model_validator(mode="after")
+    def _law_or_kind(self) -> "ControllerConfig":
+        if self.law is not None and self.kind != "switching_smc":
+            raise ValueError(f"law replaces kind; remove kind {self.kind!r} or law")
+        if self.params and self.law is None:
+            raise ValueError("params are the user law's; set law or remove params")
+        return self
 
 
 class RunConfig(Strict):
@@ -192,23 +214,40 @@ class RunConfig(Strict):
 
 # --- process graph -----------------------------------------------------------------------
 
+NODE_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+RESERVED_NAMES = ("hub", "recorder")  # the launcher's and the recorder's liveliness tokens
 
-def _port_ref(value: str, direction: str) -> str:
-    from cpsnav.runtime.ports import NODE_PORTS
 
-    node, _, port = value.partition(".")
-    if node not in NODE_PORTS:
-        raise ValueError(f"unknown node {node!r}; nodes: {sorted(NODE_PORTS)}")
-    ports = NODE_PORTS[node][0 if direction == "input" else 1]
-    if port not in ports:
-        raise ValueError(f"{node} has no {direction} port {port!r}; its {direction}s: {ports}")
+class NodeConfig(Strict):
+    """One node of the graph: its kind (a built-in name, or `package.module:Class` of a user
+    class implementing cpsnav.node.Node), its rate if not the kind's own, its parameters
+    (validated by the kind)."""
+
+    kind: str
+    rate_hz: PositiveFloat | None = None
+    params: dict[str, Any] = {}
+
+    @field_validator("kind")
+    @classmethod
+    def _kind_syntax(cls, v: str) -> str:
+        if not (NODE_NAME.match(v) or is_import_path(v)):
+            raise ValueError(f"expected a built-in kind or 'package.module:Class', got {v!r}")
+        return v
+
+
+PAPER_NODES = ("sensor", "guidance", "controller", "plant", "monitor")
+
+
+def paper_nodes() -> dict[str, NodeConfig]:
+    """The paper's five nodes (Fig. 1-2), each named after its kind."""
+    return {name: NodeConfig(kind=name) for name in PAPER_NODES}
+
+
+def _port_ref(value: str) -> str:
+    node, dot, port = value.partition(".")
+    if not (dot and NODE_NAME.match(node) and NODE_NAME.match(port)):
+        raise ValueError(f"expected 'node.port', got {value!r}")
     return value
-
-
-# Inputs whose missing data can be replaced by zero: a zero command (the P3-DX watchdog:
-# receiver hold_then_zero with timeout_s 0.6 on controller.cmd -> plant.cmd) and zero desired
-# speeds. Every other input holds its last value.
-ZERO_INPUTS = {"plant.cmd", "controller.desired"}
 
 
 class EdgeConfig(Strict):
@@ -221,26 +260,10 @@ class EdgeConfig(Strict):
     channel: ChannelConfig | None = None
     name: str | None = None
 
-    @model_validator(mode="after")
-    def _ports_exist_and_match(self) -> "EdgeConfig":
-        from cpsnav.runtime.ports import PORT_TYPES
-
-        _port_ref(self.source, "output")
-        _port_ref(self.target, "input")
-        out_type = PORT_TYPES[self.source.split(".")[1]]
-        in_type = PORT_TYPES[self.target.split(".")[1]]
-        if out_type is not in_type:
-            raise ValueError(
-                f"{self.source} carries {out_type.__name__}, {self.target} expects "
-                f"{in_type.__name__}"
-            )
-        policy = self.channel.receiver.kind if self.channel else "hold"
-        if policy != "hold" and self.target not in ZERO_INPUTS:
-            raise ValueError(
-                f"receiver {policy!r} needs a zero value; {self.target} has none (only "
-                f"{', '.join(sorted(ZERO_INPUTS))} do): use 'hold'"
-            )
-        return self
+    @field_validator("source", "target")
+    @classmethod
+    def _node_dot_port(cls, v: str) -> str:
+        return _port_ref(v)
 
     @property
     def label(self) -> str:
@@ -266,15 +289,36 @@ def paper_edges() -> list[EdgeConfig]:
 
 
 class GraphConfig(Strict):
-    """Which output feeds which input, and through which channel. Every node kind runs once."""
+    """The named nodes and which output feeds which input, through which channel. Whether
+    the ports exist and their message types match is checked against the node kinds when
+    the scenario is loaded (cpsnav.nodes.resolve_graph)."""
 
+    nodes: dict[str, NodeConfig] = Field(default_factory=paper_nodes)
     edges: list[EdgeConfig] = Field(default_factory=paper_edges)
 
+    @field_validator("nodes")
+    @classmethod
+    def _node_names(cls, v: dict[str, NodeConfig]) -> dict[str, NodeConfig]:
+        for name in v:
+            if not NODE_NAME.match(name):
+                raise ValueError(f"node names are identifiers ([A-Za-z_][A-Za-z0-9_]*), "
+                                 f"got {name!r}")
+            if name in RESERVED_NAMES:
+                raise ValueError(f"node name {name!r} is reserved ({', '.join(RESERVED_NAMES)})")
+        if not v:
+            raise ValueError("a graph needs at least one node")
+        return v
+
     @model_validator(mode="after")
-    def _one_feed_per_input(self) -> "GraphConfig":
+    def _edges_connect_nodes(self) -> "GraphConfig":
         seen_inputs: dict[str, str] = {}
         names: set[str] = set()
-        for edge in self.edges:
+        for i, edge in enumerate(self.edges):
+            for end in (edge.source, edge.target):
+                node = end.partition(".")[0]
+                if node not in self.nodes:
+                    raise ValueError(f"edges[{i}] ({edge.label}): no node {node!r}; nodes: "
+                                     f"{', '.join(self.nodes)}")
             if edge.target in seen_inputs:
                 raise ValueError(
                     f"input {edge.target} is fed twice ({seen_inputs[edge.target]} and "
@@ -285,6 +329,13 @@ class GraphConfig(Strict):
                 raise ValueError(f"two edges are named {edge.label!r}")
             names.add(edge.label)
         return self
+
+    def edge_index(self, label: str) -> int:
+        """The position of the edge whose label is `label`; KeyError if none is."""
+        for i, edge in enumerate(self.edges):
+            if edge.label == label:
+                return i
+        raise KeyError(label)
 
 
 class RecordingConfig(Strict):
@@ -315,7 +366,7 @@ class ScenarioConfig(Strict):
 
 def validate_scenario(source: str, data: Any) -> ScenarioConfig:
     """Validate a scenario mapping; ConfigError naming `source`, the field path and the value."""
-    return validate_model(ScenarioConfig, source, data)
+    return validate(ScenarioConfig, source, data)
 
 
 def load_scenario(path: str | os.PathLike) -> ScenarioConfig:

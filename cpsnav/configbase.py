@@ -57,31 +57,41 @@ def format_validation_error(source: str, err: ValidationError, data: Any = None)
     return "\n".join(lines)
 
 
-def read_mapping(path: str | os.PathLike) -> dict[str, Any]:
-    """Read a YAML (or JSON, a subset of YAML) file holding a mapping."""
-    path = Path(path)
+def parse_yaml(text: str, source: str) -> Any:
+    """The YAML (or JSON, a subset of YAML) in `text`; ConfigError naming `source` if bad."""
     try:
-        data = yaml.safe_load(path.read_text())
+        return yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{source}: not valid YAML: {e}") from e
+
+
+def read_text(path: str | os.PathLike) -> str:
+    """A config file's text; ConfigError naming the file if it cannot be read."""
+    try:
+        return Path(path).read_text()
     except OSError as e:
         raise ConfigError(f"{path}: cannot read: {e.strerror}") from e
-    except yaml.YAMLError as e:
-        raise ConfigError(f"{path}: not valid YAML: {e}") from e
+
+
+def read_yaml(path: str | os.PathLike) -> Any:
+    """The YAML (or JSON) content of a file; ConfigError naming the file if bad."""
+    return parse_yaml(read_text(path), str(path))
+
+
+def read_mapping(path: str | os.PathLike) -> dict[str, Any]:
+    """Read a YAML (or JSON) file holding a mapping."""
+    data = read_yaml(path)
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: <root>: expected a mapping (value: {data!r})")
     return data
 
 
-def parse_with(adapter: TypeAdapter, data: Any, source: str) -> Any:
-    """Validate `data` with `adapter`; ConfigError with field path and value otherwise."""
+def validate(schema: type[BaseModel] | TypeAdapter, source: str, data: Any) -> Any:
+    """`data` validated by a model class or a TypeAdapter; ConfigError naming `source`, the
+    field path (union tags left out) and the value. Every config is validated here."""
     try:
-        return adapter.validate_python(data)
-    except ValidationError as e:
-        raise ConfigError(format_validation_error(source, e)) from e
-
-
-def validate_model(model: type[BaseModel], source: str, data: Any) -> Any:
-    """`model` validated from `data`; ConfigError naming `source`, field path and value."""
-    try:
-        return model.model_validate(data)
+        if isinstance(schema, TypeAdapter):
+            return schema.validate_python(data)
+        return schema.model_validate(data)
     except ValidationError as e:
         raise ConfigError(format_validation_error(source, e, data)) from e

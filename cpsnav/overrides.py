@@ -1,7 +1,9 @@
 """Command-line overrides of a scenario: `--set dotted.key=value` applied before validation.
 
-A key is a dotted path with list indices, e.g. `run.seed` or `graph.edges[4].channel.loss`;
-a value is parsed as YAML (`3`, `0.1`, `null`, `[{kind: bernoulli, p: 0.1}]`, `{x: 1}`).
+A key is a dotted path with list items by index or by label, e.g. `run.seed`,
+`graph.edges[4].channel.loss` or `graph.edges[controller.cmd->plant.cmd].channel.loss` (an
+edge's label is its `name`, or "<from>-><to>"); a value is parsed as YAML (`3`, `0.1`,
+`null`, `[{kind: bernoulli, p: 0.1}]`, `{x: 1}`).
 
 `load_config` applies the overrides to the file's mapping with every default filled in (the
 validated config dumped by alias), so any field can be set even when the file omits it, and a
@@ -16,28 +18,40 @@ import re
 from collections.abc import Collection, Iterable, Mapping
 from typing import Any
 
-import yaml
 from pydantic import ValidationError
 
 from cpsnav.config import ScenarioConfig, validate_scenario
-from cpsnav.configbase import read_mapping
+from cpsnav.configbase import parse_yaml, read_mapping
 from cpsnav.errors import ConfigError
 
-KeyPath = list[str | int]
-_SEGMENT = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)")
+
+class Label(str):
+    """A list item addressed by its label (`[a.b->c.d]`), not by its index."""
+
+
+KeyPath = list[str | int | Label]
+_TOKEN = re.compile(r"(?P<dot>^|\.)(?P<name>[A-Za-z_][A-Za-z0-9_]*)|\[(?P<item>[^\[\]]+)\]")
 
 
 def parse_key(key: str) -> KeyPath:
-    """`graph.edges[4].channel` -> ["graph", "edges", 4, "channel"]; ConfigError if malformed."""
+    """`graph.edges[4].channel` -> ["graph", "edges", 4, "channel"], `[a.b->c.d]` a Label;
+    ConfigError if malformed."""
     path: KeyPath = []
-    for part in key.split("."):
-        m = _SEGMENT.fullmatch(part)
-        if m is None:
-            raise ConfigError(
-                f"--set {key}: malformed key part {part!r} (expected name or name[index])"
-            )
-        path.append(m.group(1))
-        path.extend(int(i) for i in re.findall(r"\[(\d+)\]", m.group(2)))
+    at = 0
+    while at < len(key):
+        m = _TOKEN.match(key, at)
+        if m is None or (m.group("name") and (m.group("dot") == "") != (at == 0)) or (
+                m.group("item") is not None and not path):
+            raise ConfigError(f"--set {key}: malformed key at {key[at:]!r} (expected "
+                              f"name.name, name[index] or name[label])")
+        item = m.group("item")
+        if item is None:
+            path.append(m.group("name"))
+        else:
+            path.append(int(item) if item.isdigit() else Label(item.strip()))
+        at = m.end()
+    if not path:
+        raise ConfigError(f"--set {key!r}: empty key")
     return path
 
 
@@ -47,18 +61,32 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     key = key.strip()
     if not sep or not key:
         raise ConfigError(f"--set {text!r}: expected dotted.key=value")
-    try:
-        value = yaml.safe_load(raw) if raw.strip() else None
-    except yaml.YAMLError as e:
-        raise ConfigError(f"--set {key}: value {raw!r} is not valid YAML: {e}") from e
+    value = parse_yaml(raw, f"--set {key}: value {raw!r}") if raw.strip() else None
     parse_key(key)
     return key, value
+
+
+def item_labels(item: Any) -> list[str]:
+    """The labels a list item answers to: an edge's `name` and "<from>-><to>"."""
+    if not isinstance(item, dict):
+        return []
+    src, dst = item.get("from", item.get("source")), item.get("to", item.get("target"))
+    return [x for x in (item.get("name"), f"{src}->{dst}" if src and dst else None) if x]
+
+
+def _find_label(items: list, label: str, key: str, here: str) -> int:
+    for i, item in enumerate(items):
+        if label in item_labels(item):
+            return i
+    known = [item_labels(x)[-1] if item_labels(x) else f"[{i}]" for i, x in enumerate(items)]
+    raise ConfigError(f"--set {key}: no item [{label}] in {here}; its items: "
+                      f"{', '.join(known)}")
 
 
 def _where(path: KeyPath) -> str:
     out = ""
     for p in path:
-        out += f"[{p}]" if isinstance(p, int) else ("." if out else "") + p
+        out += f"[{p}]" if isinstance(p, int | Label) else ("." if out else "") + p
     return out or "<root>"
 
 
@@ -96,7 +124,11 @@ def set_value(data: dict, key: str, value: Any, closed: Collection[int] = ()) ->
     for depth, part in enumerate(path):
         last = depth == len(path) - 1
         here = _where(path[:depth])
-        if isinstance(part, int):
+        if isinstance(part, Label):
+            if not isinstance(node, list):
+                raise ConfigError(f"--set {key}: {here} is not a list (value: {node!r})")
+            part = _find_label(node, part, key, here)
+        elif isinstance(part, int):
             if not isinstance(node, list):
                 raise ConfigError(f"--set {key}: {here} is not a list (value: {node!r})")
             if part > len(node) or (part == len(node) and not last):
@@ -118,7 +150,7 @@ def set_value(data: dict, key: str, value: Any, closed: Collection[int] = ()) ->
             node[part] = value
             return
         child = node[part] if isinstance(part, int) else node.get(part)
-        if child is None and isinstance(path[depth + 1], str):
+        if child is None and not isinstance(path[depth + 1], int | Label):
             child = node[part] = {}
         node = child
 

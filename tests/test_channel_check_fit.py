@@ -79,8 +79,8 @@ def test_check_time_models_and_no_theory(capsys):
 @pytest.mark.parametrize(
     "spec, message",
     [
-        ('{"kind": "gilbert_elliott", "p": 1.5, "r": 0.3}', "gilbert_elliott.p: Input should be"),
-        ('{"kind": "bernoulli"', "inline spec: not valid JSON/YAML"),
+        ('{"kind": "gilbert_elliott", "p": 1.5, "r": 0.3}', "inline spec: p: Input should be"),
+        ('{"kind": "bernoulli"', "inline spec: not valid YAML"),
         ("/nonexistent/spec.yaml", "cannot read"),
     ],
 )

@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from channel.delay import DelayModel, parse_delay_spec
+from channel.delay import DelayModel
 from channel.records import FateRecord, LinkCounters
-from channel.timing import EveryN, MaxHz, NoRate, RateLimiter, ReceiverPolicy, ReceiverSpec
+from channel.specs import EveryN, MaxHz, NoRate, ReceiverSpec, parse_delay_spec
+from channel.timing import RateLimiter, ReceiverPolicy
 from cpsnav.errors import ConfigError
 
 N = 20_000
@@ -82,10 +83,10 @@ def test_delays_depend_on_seed_link_and_seq_only():
 @pytest.mark.parametrize(
     "data,needle",
     [
-        ({"kind": "uniform", "jitter_s": 0}, "uniform.jitter_s: Input should be greater than 0"),
-        ({"kind": "constant", "base_s": -1}, "constant.base_s: Input should be greater than or"),
+        ({"kind": "uniform", "jitter_s": 0}, "delay spec: jitter_s: Input should be greater th"),
+        ({"kind": "constant", "base_s": -1}, "delay spec: base_s: Input should be greater than or"),
         ({"kind": "normal", "sigma_s": 1e-3, "base_s": 0.01, "max_s": 0.01}, "max_s must be >"),
-        ({"kind": "pareto", "shape": -1, "scale": 1}, "pareto.shape: Input should be greater"),
+        ({"kind": "pareto", "shape": -1, "scale": 1}, "delay spec: shape: Input should be greater"),
         ({"kind": "gamma"}, "does not match any of the expected tags"),
     ],
 )
@@ -121,15 +122,18 @@ def test_max_hz_is_greedy_on_irregular_times():
 
 
 def test_receiver_policies():
+    s = 1_000_000_000  # ns
     hold = ReceiverPolicy(ReceiverSpec(kind="hold"), zero=(0.0, 0.0))
-    assert hold.value(5.0, None, None) == (0.0, 0.0)
-    assert hold.value(100.0, (0.3, 0.1), 1.0) == (0.3, 0.1)
+    assert hold.value(5 * s, None, None) == (0.0, 0.0)
+    assert hold.value(100 * s, (0.3, 0.1), s) == (0.3, 0.1)
+    assert hold.zero_from(s) is None
     zero = ReceiverPolicy(ReceiverSpec(kind="zero", timeout_s=0.1))
-    assert zero.value(1.05, 2.0, 1.0) == 2.0
-    assert zero.value(1.15, 2.0, 1.0) == 0.0
+    assert zero.value(1_050_000_000, 2.0, s) == 2.0
+    assert zero.value(1_150_000_000, 2.0, s) == 0.0
     watchdog = ReceiverPolicy(ReceiverSpec(kind="hold_then_zero", timeout_s=0.6), zero="stop")
-    assert watchdog.value(1.5, "go", 1.0) == "go"
-    assert watchdog.value(1.7, "go", 1.0) == "stop"
+    assert watchdog.zero_from(s) == 1_600_000_000
+    assert watchdog.value(1_599_999_999, "go", s) == "go"
+    assert watchdog.value(1_600_000_000, "go", s) == "stop"  # zero from t_last + timeout on
 
 
 @pytest.mark.parametrize(

@@ -21,7 +21,7 @@ def _link(**fields) -> LinkConfig:
 
 
 def _run(config: LinkConfig, seed: int, times) -> list:
-    link = Link(config, seed)
+    link = Link(config.name, config, seed)
     return [link.send(float(t)) for t in times]
 
 
@@ -116,7 +116,7 @@ def test_same_seed_same_fates_different_seed_different():
 
 
 def test_send_time_must_not_decrease():
-    link = Link(_link(), 0)
+    link = Link("cmd", _link(), 0)
     link.send(1.0)
     with pytest.raises(ValueError, match="t_send must not decrease"):
         link.send(0.5)

@@ -230,13 +230,13 @@ def test_constructor_validation(make, match):
 @pytest.mark.parametrize(
     "data, match",
     [
-        ({"kind": "bernoulli", "p": 2}, r"bernoulli\.p: Input should be less than or equal to 1"),
-        ({"kind": "gilbert_elliott", "p": 0.1}, r"gilbert_elliott\.r: Field required"),
+        ({"kind": "bernoulli", "p": 2}, r"loss spec: p: Input should be less than or equal to 1"),
+        ({"kind": "gilbert_elliott", "p": 0.1}, r"loss spec: r: Field required"),
         ({"kind": "outages", "windows": [[5, 4]]},
          r"windows\[0\] must satisfy 0 <= start_s < end_s"),
         ({"kind": "outages", "windows": [[-1, 4]]}, r"windows\[0\]"),
         ({"kind": "trace"}, "exactly one of losses, intervals, path"),
-        ({"kind": "bernoulli", "p": 0.1, "q": 1}, r"bernoulli\.q: Extra inputs are not permitted"),
+        ({"kind": "bernoulli", "p": 0.1, "q": 1}, r"loss spec: q: Extra inputs are not permitted"),
         ({"kind": "nope"}, "does not match any of the expected tags"),
     ],
 )

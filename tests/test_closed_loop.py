@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from cpsnav.config import Box, WorldConfig
+from cpsnav.nodes import node_factory
 from cpsnav.overrides import load_config
 from cpsnav.record import Recorder
 from cpsnav.record.read import read_run
@@ -17,7 +18,7 @@ CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 
 def run(config, out_dir):
     recorder = Recorder(out_dir, config, {})
-    outcome = run_inproc(config, recorder)
+    outcome = run_inproc(*node_factory(config), recorder)
     timing = {"mode": "lockstep", "transport": "inproc", "sim_time_s": outcome.sim_time_s,
               "wall_time_s": outcome.wall_time_s}
     return recorder.finish(outcome.status, outcome.error, timing)

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+import cpsnav
 from channel.specs import Bernoulli, Outages
-from cpsnav import runtime
 from cpsnav.cli import main
 from cpsnav.config import ScenarioConfig
 from cpsnav.errors import ConfigError
@@ -70,8 +70,8 @@ def test_check_ok_on_every_config(path, capsys):
                                                                      "p": 1.5}]),
          "graph.edges[4].channel.loss[0].p", "1.5"),
         (lambda d: d["robot"].update(wheels=3), "robot.wheels", "3"),
-        (lambda d: d["graph"]["edges"][0].update({"from": "plant.posee"}), "graph.edges[0]",
-         "posee"),
+        (lambda d: d["graph"]["edges"][0].update({"from": "plant.posee"}),
+         "graph.edges[0].from", "posee"),
         (lambda d: d["graph"]["edges"][CMD]["channel"]["loss"][0].update(windows=[[6, 4]]),
          "graph.edges[4].channel.loss[0]", "[6"),
     ],
@@ -108,9 +108,11 @@ def test_parse_key_and_assignment():
         "a.b", [{"kind": "bernoulli", "p": 0.1}])
     assert parse_assignment("name=x=y") == ("name", "x=y")
     assert parse_assignment("robot.start.x=") == ("robot.start.x", None)
-    for bad in ("run.seed", "=3", "run..seed=1", "run.seed[x]=1", "edges[-1].name=a"):
+    for bad in ("run.seed", "=3", "run..seed=1", "run.[1]=1", "[0].a=1", "a[]=1"):
         with pytest.raises(ConfigError):
             parse_assignment(bad)
+    assert parse_key("graph.edges[controller.cmd->plant.cmd].channel") == [
+        "graph", "edges", "controller.cmd->plant.cmd", "channel"]
 
 
 def test_set_on_nested_keys_and_list_indices():
@@ -190,20 +192,28 @@ def test_apply_overrides_leaves_the_input_alone():
 # --- cpsnav run --------------------------------------------------------------------------
 
 
+SUMMARY = {"status": "completed", "error": None, "seed": 0, "mode": "lockstep",
+           "transport": "zenoh", "sim_time_s": 1.0, "wall_time_s": 1.0,
+           "real_time_factor": 1.0, "collided": False, "min_clearance_m": None,
+           "distance_travelled_m": 0.0, "links": {}, "monitor": {}, "tracking": {},
+           "content_hash": "0" * 64}
+
+
 @pytest.fixture
 def launch(monkeypatch):
-    """A stub cpsnav.runtime.launch whose run() records its calls and returns `result`."""
-    stub = types.ModuleType("cpsnav.runtime.launch")
+    """A stub cpsnav.launch whose run() records its calls and returns SUMMARY updated with
+    `result`."""
+    stub = types.ModuleType("cpsnav.launch")
     stub.calls = []
-    stub.result = {"status": "completed"}
+    stub.result = {}
 
     def run(config, out_dir, status=True):
         stub.calls.append((config, out_dir))
-        return dict(stub.result)
+        return {**SUMMARY, **stub.result}
 
     stub.run = run
-    monkeypatch.setitem(sys.modules, "cpsnav.runtime.launch", stub)
-    monkeypatch.setattr(runtime, "launch", stub, raising=False)
+    monkeypatch.setitem(sys.modules, "cpsnav.launch", stub)
+    monkeypatch.setattr(cpsnav, "launch", stub, raising=False)
     return stub
 
 
@@ -226,7 +236,7 @@ def test_run_with_a_bad_file_exits_2(tmp_path, capsys, launch):
     bad = write(tmp_path, data)
     assert main(["run", str(bad)]) == 2
     assert launch.calls == []
-    assert f"{bad}: graph.edges[1]: " in capsys.readouterr().err
+    assert f"{bad}: graph.edges[1].to: " in capsys.readouterr().err
 
 
 def test_run_passes_the_overridden_config(tmp_path, capsys, launch):

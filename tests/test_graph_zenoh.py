@@ -1,4 +1,4 @@
-"""The process graph over real Zenoh processes on loopback (cpsnav.runtime.launch).
+"""The process graph over real Zenoh processes on loopback (cpsnav.launch).
 
 A small scene at quarter Kinect resolution keeps each run about a second of sim work; the
 config has random frame losses and a scripted command outage, so the fates matter.
@@ -18,10 +18,9 @@ import pytest
 from mcap.reader import make_reader
 
 from cpsnav.config import ScenarioConfig
-from cpsnav.errors import MessageError
-from cpsnav.record.remote import RecorderFailure
+from cpsnav.errors import MessageError, RecorderFailure
+from cpsnav.launch import run
 from cpsnav.runtime import wire
-from cpsnav.runtime.launch import run
 
 OUTAGE = (1.0, 2.0)  # s, commands sent in [1, 2) are lost
 CONTROLLER_HZ = 10.0
@@ -125,13 +124,15 @@ class _Sample:
 def test_an_agent_times_probes_and_drops_and_counts_malformed_ones():
     import zenoh
 
-    from channel.zenoh_session import open_session
+    from cpsnav.node import spec_of
     from cpsnav.nodes import make_node
     from cpsnav.runtime.agent import Agent
+    from cpsnav.zenoh_session import open_session
 
     config = scenario(3)
+    node = make_node("controller", config)
     with open_session() as session:
-        agent = Agent(session, make_node("controller", config), "controller", "t/probe", 3,
+        agent = Agent(session, node, "controller", spec_of(type(node)), "t/probe", 3,
                       ["guidance", "plant"], probe=True)
         try:
             sent = time.monotonic_ns()
@@ -173,7 +174,9 @@ def _run_pids(config_path: Path) -> dict[str, int]:
         except OSError:
             continue
         if str(config_path) in argv and "-m" in argv:
-            pids[argv[argv.index("-m") + 1].removeprefix("agents.")] = int(entry.name)
+            module = argv[argv.index("-m") + 1]
+            name = argv[argv.index("--name") + 1] if module == "agents.node" else module
+            pids[name.removeprefix("agents.")] = int(entry.name)
     return pids
 
 

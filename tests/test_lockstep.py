@@ -3,8 +3,6 @@ whole input history: any change in what a step sees changes every later emit."""
 
 import hashlib
 import math
-import sys
-import types
 from dataclasses import fields
 from pathlib import Path
 
@@ -13,12 +11,12 @@ import pytest
 
 from cpsnav import messages as m
 from cpsnav.config import ScenarioConfig, load_scenario
-from cpsnav.graph import edges, node_rates
+from cpsnav.graph import Graph
+from cpsnav.node import Emit, Node, step_time
+from cpsnav.nodes import node_factory, resolve_graph
 from cpsnav.runtime import inproc
 from cpsnav.runtime.inproc import run_inproc
 from cpsnav.runtime.lockstep import LockstepScheduler
-from cpsnav.runtime.node import Emit, Node, step_time
-from cpsnav.runtime.ports import NODE_PORTS, PORT_TYPES
 from cpsnav.runtime.sink import ListSink
 from cpsnav.seeding import named_rng
 
@@ -41,9 +39,10 @@ class HashNode(Node):
     """Emits on every output port (1 or 2 messages on the first one, by its generator);
     the fields are a chained hash of every inbox seen so far and every draw."""
 
-    def __init__(self, name: str, rate_hz: float, log: list, on_step=None):
-        self.name, self.rate_hz = name, rate_hz
-        self.INPUTS, self.OUTPUTS = NODE_PORTS[name]
+    def __init__(self, graph: Graph, name: str, log: list, on_step=None):
+        node = graph.nodes[name]
+        self.name, self.rate_hz = name, node.rate_hz
+        self.INPUTS, self.OUTPUTS = node.spec.inputs, node.spec.outputs
         self.log, self.on_step = log, on_step
         self.state = name.encode()
 
@@ -56,15 +55,19 @@ class HashNode(Node):
             h.update(f"{d.port}/{d.t_send_ns}/{d.seq}".encode() + m.encode(d.msg))
         self.state = h.digest()
         out = []
-        for n_port, port in enumerate(self.OUTPUTS):
+        for n_port, (port, kind) in enumerate(self.OUTPUTS.items()):
             count = 1 + int(rng.integers(2)) if n_port == 0 else 1
             for i in range(count):
-                out.append(Emit(port, fake_msg(PORT_TYPES[port], t_ns / 1e9, self.state, i)))
+                out.append(Emit(port, fake_msg(kind, t_ns / 1e9, self.state, i)))
         return out
 
 
-def fake_nodes(config, log, on_step=None):
-    return {n: HashNode(n, r, log, on_step) for n, r in node_rates(config).items()}
+def fake_nodes(graph, log, on_step=None):
+    return {n: HashNode(graph, n, log, on_step) for n in graph.nodes}
+
+
+def rates(config) -> dict[str, float]:
+    return {name: n.rate_hz for name, n in resolve_graph(config).nodes.items()}
 
 
 def lossy_config(duration_s=3.0, **run) -> ScenarioConfig:
@@ -94,9 +97,10 @@ def drive(config, pick_seed=None, one_at_a_time=False, on_step=None):
     """Run the graph with fake nodes, keeping every grant outstanding until it is picked:
     first-come (pick_seed None) or in a seeded random order; `one_at_a_time` asks for new
     grants only when nothing is in flight."""
-    sched = LockstepScheduler(config)
+    graph = resolve_graph(config)
+    sched = LockstepScheduler(graph)
     log, sink, grants_seen = [], ListSink(), []
-    nodes = fake_nodes(config, log, on_step)
+    nodes = fake_nodes(graph, log, on_step)
     rngs = {n: named_rng(config.run.seed, n) for n in nodes}
     picker = None if pick_seed is None else np.random.default_rng(pick_seed)
     seqs: dict = {}
@@ -121,16 +125,17 @@ def drive(config, pick_seed=None, one_at_a_time=False, on_step=None):
 
 
 @pytest.fixture
-def fake_module(monkeypatch):
-    """Installs a fake cpsnav.nodes whose make_node builds HashNodes into `log`."""
+def fake_run():
+    """run(config, sink, **kw): run_inproc with HashNodes (into state["log"], calling
+    state["on_step"]); state is the fixture's value as well."""
     state = {"log": [], "on_step": None}
 
-    def make_node(kind, config):
-        return HashNode(kind, node_rates(config)[kind], state["log"], state["on_step"])
+    def run(config, sink, **kw):
+        graph = resolve_graph(config)
+        return run_inproc(graph, lambda name: HashNode(graph, name, state["log"],
+                                                       state["on_step"]), sink, **kw)
 
-    mod = types.ModuleType("cpsnav.nodes")
-    mod.make_node = make_node
-    monkeypatch.setitem(sys.modules, "cpsnav.nodes", mod)
+    state["run"] = run
     return state
 
 
@@ -167,20 +172,20 @@ def test_a_different_seed_changes_the_content():
 def test_every_step_sees_exactly_the_messages_due_by_the_visibility_rule():
     config = lossy_config()
     sink, log, _, sched = drive(config, pick_seed=5)
-    graph = {e.name: e for e in edges(config)}
-    rates = node_rates(config)
+    graph = {e.name: e for e in resolve_graph(config).edges}
+    rate = rates(config)
     expected: dict = {(n, t): [] for n, t, _ in log}
     for edge, rec in sink.fates:
         if rec.fate != "delivered":
             continue
         e = graph[edge]
         t_send, t_deliver = round(rec.t_send * 1e9), round(rec.t_deliver * 1e9)
-        k = math.floor(t_send * rates[e.dst_node] / 1e9)
-        while step_time(rates[e.dst_node], k) <= t_send:  # strictly after the send ...
+        k = math.floor(t_send * rate[e.dst_node] / 1e9)
+        while step_time(rate[e.dst_node], k) <= t_send:  # strictly after the send ...
             k += 1
-        while step_time(rates[e.dst_node], k) < t_deliver:  # ... and not before the delivery
+        while step_time(rate[e.dst_node], k) < t_deliver:  # ... and not before the delivery
             k += 1
-        t = step_time(rates[e.dst_node], k)
+        t = step_time(rate[e.dst_node], k)
         if t <= sched.end_ns:
             expected[(e.dst_node, t)].append((t_deliver, t_send, edge, rec.seq))
     port_edge = {(e.dst_node, e.dst_port): e.name for e in graph.values()}
@@ -243,7 +248,7 @@ def test_the_run_ends_exactly_at_end_ns(duration_s):
     _, log, _, sched = drive(config, pick_seed=9)
     end_ns = round(duration_s * 1e9)
     assert sched.finished and sched.sim_time_ns == end_ns
-    for node, rate in node_rates(config).items():
+    for node, rate in rates(config).items():
         times = [t for n, t, _ in log if n == node]
         assert times == [round(k * 1e9 / rate) for k in range(math.floor(end_ns * rate / 1e9) + 1)]
         assert times[-1] <= end_ns < step_time(rate, len(times))
@@ -255,16 +260,16 @@ def test_ports_without_edges_reach_the_sink_but_no_link():
     sink, _, _, _ = drive(lossy_config(0.5))
     assert any(e.port == "event" for e in sink.emits)
     assert any(e.port == "signals" for e in sink.emits)
-    assert {edge for edge, _ in sink.fates} == {e.name for e in edges(lossy_config())}
+    assert {edge for edge, _ in sink.fates} == {e.label for e in lossy_config().graph.edges}
 
 
 def test_misuse_is_an_error():
     config = lossy_config(0.2)
-    sched = LockstepScheduler(config)
+    sched = LockstepScheduler(resolve_graph(config))
     with pytest.raises(RuntimeError, match="no grant in flight"):
         sched.complete("plant", [])
     grants = {g.node: g for g in sched.grants()}
-    assert sorted(grants) == sorted(NODE_PORTS)
+    assert sorted(grants) == sorted(config.graph.nodes)
     assert all(g.steps == [0] for g in grants.values())
     pose = m.Pose(0.0, 0.0, 0.0, 0.0)
     with pytest.raises(ValueError, match="not a granted step"):
@@ -276,14 +281,14 @@ def test_misuse_is_an_error():
 # --- the in-process runner --------------------------------------------------------------------
 
 
-def test_run_inproc_matches_the_scheduler_driven_content(fake_module):
+def test_run_inproc_matches_the_scheduler_driven_content(fake_run):
     config = lossy_config()
     progress = []
     sink = ListSink()
-    out = run_inproc(config, sink, on_progress=progress.append)
+    out = fake_run["run"](config, sink, on_progress=progress.append)
     assert out.status == "completed" and out.error is None
     assert out.sim_time_s == 3.0
-    assert out.steps == {n: round(3 * r) + 1 for n, r in node_rates(config).items()}
+    assert out.steps == {n: round(3 * r) + 1 for n, r in rates(config).items()}
     reference, _, _, _ = drive(config, pick_seed=11)
     assert sink.content() == reference.content()
     assert progress[-1] == 3.0 and len(progress) >= 6
@@ -291,33 +296,33 @@ def test_run_inproc_matches_the_scheduler_driven_content(fake_module):
     assert max(b - a for a, b in zip([0.0] + progress, progress, strict=False)) <= 0.6
 
 
-def test_run_inproc_ctrl_c_keeps_what_ran(fake_module):
+def test_run_inproc_ctrl_c_keeps_what_ran(fake_run):
     def interrupt(node, t_ns):
         if node == "plant" and t_ns >= 1_000_000_000:
             raise KeyboardInterrupt
 
-    fake_module["on_step"] = interrupt
+    fake_run["on_step"] = interrupt
     sink = ListSink()
-    out = run_inproc(lossy_config(), sink)
+    out = fake_run["run"](lossy_config(), sink)
     assert out.status == "aborted" and "interrupted" in out.error
     assert 0.5 < out.sim_time_s <= 1.0
     assert 0 < max(e.t_ns for e in sink.emits) < 1_100_000_000
     assert out.steps["plant"] == 91  # the batch 0.91-1.0 s was interrupted, not completed
 
 
-def test_run_inproc_reports_a_failing_node(fake_module):
+def test_run_inproc_reports_a_failing_node(fake_run):
     def fail(node, t_ns):
         if node == "guidance" and t_ns > 500_000_000:
             raise ValueError("boom")
 
-    fake_module["on_step"] = fail
-    out = run_inproc(lossy_config(), ListSink())
+    fake_run["on_step"] = fail
+    out = fake_run["run"](lossy_config(), ListSink())
     assert out.status == "aborted"
     assert "guidance" in out.error and "ValueError: boom" in out.error
     assert "boom" in out.traceback
 
 
-def test_realtime_paces_the_same_schedule_to_the_clock(fake_module, monkeypatch):
+def test_realtime_paces_the_same_schedule_to_the_clock(fake_run, monkeypatch):
     clock = {"now": 100.0, "slept": 0.0}
 
     def sleep(dt):
@@ -327,10 +332,10 @@ def test_realtime_paces_the_same_schedule_to_the_clock(fake_module, monkeypatch)
     monkeypatch.setattr(inproc, "_clock", lambda: clock["now"])
     monkeypatch.setattr(inproc, "_sleep", sleep)
     starts = []
-    fake_module["on_step"] = lambda node, t_ns: starts.append((t_ns, clock["now"]))
+    fake_run["on_step"] = lambda node, t_ns: starts.append((t_ns, clock["now"]))
     config = lossy_config(1.0)
     sink = ListSink()
-    out = run_inproc(config, sink, realtime=True)
+    out = fake_run["run"](config, sink, realtime=True)
     assert out.status == "completed"
     for t_ns, wall in starts:
         assert wall >= 100.0 + t_ns / 1e9 - 1e-9
@@ -343,13 +348,12 @@ def test_realtime_paces_the_same_schedule_to_the_clock(fake_module, monkeypatch)
 
 
 def test_two_obstacles_inproc_is_collision_free_and_repeatable():
-    pytest.importorskip("cpsnav.nodes")
     config = load_scenario(ROOT / "configs" / "two_obstacles.yaml")
     config = config.model_copy(update={"run": config.run.model_copy(update={"duration_s": 10.0})})
     sinks = []
     for _ in range(2):
         sink = ListSink()
-        out = run_inproc(config, sink)
+        out = run_inproc(*node_factory(config), sink)
         assert out.status == "completed", out.error
         assert out.steps["plant"] == 1001 and out.sim_time_s == 10.0
         sinks.append(sink)

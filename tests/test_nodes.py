@@ -8,7 +8,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from channel.config import ChannelConfig
-from channel.timing import ReceiverSpec
+from channel.specs import ReceiverSpec
 from cpsnav.config import (
     ActuatorLimits,
     Box,
@@ -20,8 +20,7 @@ from cpsnav.config import (
     paper_edges,
 )
 from cpsnav.control import SwitchingSMC, tracking_error
-from cpsnav.errors import ConfigError
-from cpsnav.graph import node_rates
+from cpsnav.errors import ConfigError, ContractError
 from cpsnav.guidance import Guidance
 from cpsnav.messages import (
     Collision,
@@ -35,10 +34,9 @@ from cpsnav.messages import (
     Truth,
 )
 from cpsnav.model import unicycle_step
-from cpsnav.nodes import NODE_CLASSES, ControllerNode, MonitorNode, PlantNode, make_node
-from cpsnav.runtime.mock import ContractError, MockBus, check_determinism, delivery, steps
-from cpsnav.runtime.node import Delivery, Emit, Node, step_time
-from cpsnav.runtime.ports import NODE_PORTS
+from cpsnav.node import Delivery, Emit, Node, spec_of, step_time
+from cpsnav.nodes import BUILTIN_KINDS, make_node, node_class, resolve_graph
+from cpsnav.runtime.mock import MockBus, check_determinism, delivery, steps
 from cpsnav.sensing import DepthCamera, from_millimetres, to_millimetres
 from cpsnav.stability import burst_conditions, krasovskii_min_eigenvalue, theorem2_assumption
 
@@ -65,22 +63,25 @@ def sensor_frames(config, poses, seed=0):
 # --- table and checker -------------------------------------------------------------------
 
 
-def test_node_classes_match_the_port_table_and_rates():
-    assert set(NODE_CLASSES) == set(NODE_PORTS)
-    rates = node_rates(CONFIG)
-    for kind, cls in NODE_CLASSES.items():
+def test_builtin_kinds_declare_their_ports_and_rates():
+    graph = resolve_graph(CONFIG)
+    rates = {"sensor": 30.0, "guidance": 30.0, "controller": 10.0, "plant": 100.0,
+             "monitor": 100.0}
+    for kind in BUILTIN_KINDS:
         node = make_node(kind, CONFIG)
-        assert isinstance(node, cls)
-        assert (node.name, node.INPUTS, node.OUTPUTS) == (kind, *NODE_PORTS[kind])
-        assert node.rate_hz == rates[kind]
+        assert isinstance(node, node_class(kind))
+        assert spec_of(type(node)) == graph.nodes[kind].spec
+        assert node.name == kind and node.rate_hz == graph.nodes[kind].rate_hz == rates[kind]
+    assert graph.nodes["plant"].spec.outputs == {"pose": Pose, "odom": Odometry,
+                                                 "truth": Truth, "event": Collision}
     with pytest.raises(ConfigError, match="unknown node kind 'shim'"):
-        make_node("shim", CONFIG)
+        node_class("shim")
 
 
 class _Leaky(Node):
     """Not pure: its output depends on how many instances exist."""
 
-    KIND, INPUTS, OUTPUTS = "controller", (), ("cmd",)
+    INPUTS, OUTPUTS = {}, {"cmd": Command}
     made = 0
 
     def __init__(self):
@@ -141,7 +142,7 @@ def _scripts():
 SCRIPTS = _scripts()
 
 
-@pytest.mark.parametrize("kind", sorted(NODE_CLASSES))
+@pytest.mark.parametrize("kind", sorted(BUILTIN_KINDS))
 def test_every_node_gives_identical_emits_for_identical_seeds_and_inputs(kind):
     emits = check_determinism(lambda: make_node(kind, CONFIG), SCRIPTS[kind], seed=7)
     ports = {e.port for _, e in emits}
@@ -178,10 +179,10 @@ def test_sensor_renders_at_the_latest_pose_and_the_start_before_any():
 # --- malformed input -------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("kind", sorted(NODE_CLASSES))
+@pytest.mark.parametrize("kind", sorted(BUILTIN_KINDS))
 def test_malformed_and_unexpected_input_is_counted_and_ignored(kind):
     node = make_node(kind, CONFIG)
-    port = node.INPUTS[0]
+    port = next(iter(node.INPUTS))
     junk = [
         Delivery("nonsense", 0, 0, Command(0.0, 1.0, 1.0)),  # unknown port
         Delivery(port, 0, 1, Collision(0.0, 0.0, 0.0, 0)),  # wrong type for the port
@@ -227,7 +228,7 @@ def test_guidance_emits_only_for_a_new_frame_and_runs_the_pipeline_on_it():
 def test_controller_integrates_the_reference_and_applies_the_switching_smc():
     cfg = CONFIG.model_copy(update={"robot": RobotConfig(start={"x": 0.1, "y": -0.2,
                                                                 "theta": 0.3})})
-    node = ControllerNode(cfg)
+    node = make_node("controller", cfg)
     bus = MockBus(node)
     smc = SwitchingSMC(cfg.controller.k1, cfg.controller.k2)
     start = (0.1, -0.2, 0.3)
@@ -267,7 +268,7 @@ def _plant_run(watchdog_s):
     """The plant with the command edge's receiver: hold, or hold_then_zero after watchdog_s."""
     policy = ReceiverSpec() if watchdog_s is None else ReceiverSpec(kind="hold_then_zero",
                                                                      timeout_s=watchdog_s)
-    node = PlantNode(_with_receiver("plant.cmd", policy))
+    node = make_node("plant", _with_receiver("plant.cmd", policy))
     # Commands sent every 0.1 s, delivered at the next plant step; 0.3-1.0 s all lost.
     cmds = {k * 100 * MS + 10 * MS: [delivery("cmd", Command(k * 0.1, 0.2 + 0.1 * k, 0.5))]
             for k in range(3)}
@@ -305,7 +306,7 @@ def test_plant_watchdog_stops_the_robot_after_the_last_command():
 
 def test_plant_reports_a_contact_once_as_an_event():
     cfg = ScenarioConfig(world=BOX_AHEAD, robot=FREE)
-    node = PlantNode(cfg)
+    node = make_node("plant", cfg)
     bus = MockBus(node)
     bus.run(steps(node, 1500 * MS, {10 * MS: [delivery("cmd", Command(0.0, 0.5, 0.0))]}))
     (event,) = bus.messages("event")
@@ -340,7 +341,7 @@ def _monitor_script():
 
 def test_monitor_emits_during_holds_only_with_the_values_of_burst_conditions():
     refs, truths, inputs = _monitor_script()
-    node = MonitorNode(CONFIG)
+    node = make_node("monitor", CONFIG)
     bus = MockBus(node)
     bus.run(steps(node, 60 * MS, inputs))
     samples = bus.messages("signals")
@@ -378,11 +379,11 @@ def test_monitor_uses_the_reference_the_controller_used():
     # The controller steps at 0, 0.1, 0.2 with a desired arriving at 0.1; the plant gets the
     # 0.1 command at 0.11. The monitor's reference at 0.11 is the controller's reference at
     # 0.1 propagated 10 ms by (24), and at 0.2 it is exactly the controller's own sample.
-    ctrl = MockBus(ControllerNode(CONFIG))
+    ctrl = MockBus(make_node("controller", CONFIG))
     ctrl.run([(0, []), (100 * MS, [delivery("desired", Desired(0.05, 0.3, 0.6, 0.1, True))]),
               (200 * MS, [])])
     refs = ctrl.messages("reference")
-    node = MonitorNode(CONFIG)
+    node = make_node("monitor", CONFIG)
     bus = MockBus(node)
     for r in refs[:2]:
         bus.step(round(r.t * 1000) * MS + 10 * MS, [delivery("reference", r)])
@@ -402,7 +403,7 @@ def test_monitor_flags_a_scripted_violation():
     # actuator holds w = 1: e1 = w (x_e + y_e) grows by 0.1 while s1 = x_e - y_e grows too,
     # so the right side of (56), k1 (tanh s1(t) - tanh s1(t + dt)), is negative: violated.
     ref = Reference(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    node = MonitorNode(CONFIG)
+    node = make_node("monitor", CONFIG)
     bus = MockBus(node)
     bus.step(10 * MS, [delivery("reference", ref), delivery("truth", truth(0.0, 0, 0, 0, 0.0, 1))])
     (bad,) = [e.msg for e in bus.step(20 * MS, [delivery("truth", truth(0.01, 0.1, 0, 0, 0.0, 1))])]
@@ -416,7 +417,7 @@ def test_monitor_flags_a_scripted_violation():
 
 
 def test_monitor_skips_a_hold_whose_start_it_never_saw():
-    node = MonitorNode(CONFIG)
+    node = make_node("monitor", CONFIG)
     bus = MockBus(node)
     ref = Reference(0.0, 0.0, 0.0, 0.0, 0.2, 0.0)
     late = truth(0.02, 0.01, 0.0, 0.0, 0.01, 0.3)  # the 0.01 sample (arrival) was lost
@@ -427,7 +428,7 @@ def test_monitor_skips_a_hold_whose_start_it_never_saw():
 
 def test_controller_zeroes_stale_desired_speeds_under_a_zero_policy():
     cfg = _with_receiver("controller.desired", ReceiverSpec(kind="zero", timeout_s=0.25))
-    node = ControllerNode(cfg)
+    node = make_node("controller", cfg)
     bus = MockBus(node)
     # One Desired sent at 0 s, seen at the 0.1 s step; nothing after it (the depth link died).
     bus.run(steps(node, 500 * MS, {100 * MS: [delivery("desired", Desired(0.0, 0.3, 0.2, 0.0,
@@ -437,13 +438,14 @@ def test_controller_zeroes_stale_desired_speeds_under_a_zero_policy():
     assert speeds[100] == speeds[200] == (0.3, 0.2)  # fresh: 0.1 and 0.2 s old
     assert speeds[300] == speeds[400] == speeds[500] == (0.0, 0.0)  # older than 0.25 s
     # The default policy (hold) keeps using it.
-    held = MockBus(ControllerNode(ScenarioConfig(robot=FREE)))
+    held = MockBus(make_node("controller", ScenarioConfig(robot=FREE)))
     held.run(steps(held.node, 500 * MS, {100 * MS: [delivery("desired", Desired(0.0, 0.3, 0.2,
                                                                                 0.0, False))]}))
     assert {(m.v_d, m.w_d) for m in held.messages("reference")[1:]} == {(0.3, 0.2)}
 
 
 def test_a_zero_policy_on_an_input_without_a_zero_value_is_a_config_error():
-    with pytest.raises(ValueError, match="sensor.pose has none"):
-        EdgeConfig.model_validate({"from": "plant.pose", "to": "sensor.pose", "channel": {
-            "receiver": {"kind": "hold_then_zero", "timeout_s": 0.6}}})
+    config = _with_receiver("sensor.pose", ReceiverSpec(kind="hold_then_zero", timeout_s=0.6))
+    with pytest.raises(ConfigError, match=r"graph.edges\[0\].channel.receiver.kind: .*"
+                                          r"sensor.pose has none"):
+        resolve_graph(config)

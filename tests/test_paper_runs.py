@@ -6,6 +6,7 @@ from pathlib import Path
 import pytest
 
 from cpsnav.messages import Collision
+from cpsnav.nodes import node_factory
 from cpsnav.overrides import load_config
 from cpsnav.runtime.inproc import run_inproc
 from cpsnav.runtime.sink import ListSink
@@ -16,7 +17,7 @@ CMD = "controller.cmd->plant.cmd"
 
 def run(name: str) -> ListSink:
     sink = ListSink()
-    outcome = run_inproc(load_config(PAPER / name), sink)
+    outcome = run_inproc(*node_factory(load_config(PAPER / name)), sink)
     assert outcome.status == "completed", outcome.error
     return sink
 

@@ -10,7 +10,7 @@ from test_lockstep import drive, fake_nodes, lossy_config
 
 from channel.records import FateRecord
 from cpsnav import messages as m
-from cpsnav.graph import edges
+from cpsnav.nodes import resolve_graph
 from cpsnav.runtime import wire
 from cpsnav.runtime.agent import BULK_NS, Pending
 from cpsnav.runtime.peer import PeerSchedule
@@ -37,10 +37,11 @@ def drive_peers(config, pick_seed: int, max_batch: dict | None = None):
     per-link FIFOs (what one Zenoh publisher guarantees) and a seeded picker chooses what
     happens next: a node runs what it may, or the oldest sample of a link arrives."""
     log, sink = [], ListSink()
-    nodes = fake_nodes(config, log)
-    scheds = {n: PeerSchedule(config, n, (max_batch or {}).get(n)) for n in nodes}
+    graph = resolve_graph(config)
+    nodes = fake_nodes(graph, log)
+    scheds = {n: PeerSchedule(graph, n, (max_batch or {}).get(n)) for n in nodes}
     rngs = {n: named_rng(config.run.seed, n) for n in nodes}
-    names = [e.name for e in edges(config)]
+    names = [e.name for e in graph.edges]
     links = {(src, dst): deque() for dst, s in scheds.items() for src in s.progress}
     pubs = {(n, stream): _Link([links[(n, d)] for d in s.downstream
                                  if scheds[d].stream == stream])
@@ -103,7 +104,7 @@ def test_peers_give_the_central_schedulers_content_in_any_order(pick_seed):
 
 def test_progress_and_batches_follow_the_step_times():
     config = lossy_config(0.3)
-    plant = PeerSchedule(config, "plant", max_batch=4)
+    plant = PeerSchedule(resolve_graph(config), "plant", max_batch=4)
     assert plant.progress == {"controller": 0} and plant.downstream == [
         "controller", "monitor", "sensor"]
     assert [t for t, _ in plant.runnable()] == [0]  # the controller has run nothing yet
@@ -115,7 +116,7 @@ def test_progress_and_batches_follow_the_step_times():
 
 def test_misuse_is_an_error():
     config = lossy_config(0.3)
-    sensor = PeerSchedule(config, "sensor")
+    sensor = PeerSchedule(resolve_graph(config), "sensor")
     with pytest.raises(ValueError, match="does not feed this node"):
         sensor.receive("guidance", wire.BatchHeader(0, 0, [], []), [])
     sensor.receive("plant", wire.BatchHeader(50_000_000, 0, [], []), [])
@@ -131,7 +132,8 @@ def test_misuse_is_an_error():
 
 def test_the_monitor_reads_bulks_and_only_nodes_with_a_waiting_downstream_publish_batches():
     config = lossy_config(0.3)
-    streams = {n: (PeerSchedule(config, n).stream, PeerSchedule(config, n).publishes_batches)
+    graph = resolve_graph(config)
+    streams = {n: (PeerSchedule(graph, n).stream, PeerSchedule(graph, n).publishes_batches)
                for n in ("sensor", "guidance", "controller", "plant", "monitor")}
     assert streams == {"sensor": ("batch", True), "guidance": ("batch", True),
                        "controller": ("batch", True), "plant": ("batch", True),

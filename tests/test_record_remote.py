@@ -12,12 +12,11 @@ import pytest
 from test_record import TIMING, config, feed, stream
 
 from channel.records import FateRecord
-from channel.zenoh_session import endpoint, free_port, open_session, wait_for_liveliness
 from cpsnav import messages as m
-from cpsnav.graph import edges
+from cpsnav.launch import RECORDER_COMMAND
 from cpsnav.messages import DepthFrame, encode
 from cpsnav.record import Recorder
-from cpsnav.record.remote import (
+from cpsnav.record.recorder_process import (
     RecorderFailure,
     RecorderProcess,
     read_batch,
@@ -25,6 +24,7 @@ from cpsnav.record.remote import (
     write_batch,
 )
 from cpsnav.runtime import wire
+from cpsnav.zenoh_session import endpoint, free_port, open_session, wait_for_liveliness
 
 META = {"run_id": "abc", "mode": "lockstep"}
 
@@ -60,7 +60,7 @@ def test_the_process_records_what_the_recorder_records_in_process(tmp_path):
     local = Recorder(tmp_path / "local", config(), META)
     feed(local, events)
     expected = local.finish("completed", None, TIMING)
-    remote = RecorderProcess(tmp_path / "remote", _config_file(tmp_path), META)
+    remote = RecorderProcess(RECORDER_COMMAND, tmp_path / "remote", _config_file(tmp_path), META)
     feed(remote, events[:50], with_payload=True)
     remote.flush()
     half = Recorder(tmp_path / "half", config(), META)
@@ -114,7 +114,7 @@ def test_bulks_from_the_bus_are_recorded_and_a_bad_one_stops_the_run(tmp_path):
     cfg = config()
     ep, prefix = endpoint(free_port()), "cpsnav/test-remote"
     with open_session(listen=[ep]) as session:
-        remote = RecorderProcess(tmp_path, _config_file(tmp_path), META)
+        remote = RecorderProcess(RECORDER_COMMAND, tmp_path, _config_file(tmp_path), META)
         remote.attach_bus(ep, prefix)
         assert wait_for_liveliness(session, wire.alive_key(prefix, "recorder"), 30)
         pub = session.declare_publisher(wire.out_key(prefix, "plant", "bulk"))
@@ -132,4 +132,4 @@ def test_bulks_from_the_bus_are_recorded_and_a_bad_one_stops_the_run(tmp_path):
                 remote.check()
                 time.sleep(0.05)
         summary = remote.finish("aborted", "test", TIMING)
-    assert summary["links"][edges(cfg)[0].name]["delivered"] == 1
+    assert summary["links"][cfg.graph.edges[0].label]["delivered"] == 1

@@ -9,11 +9,11 @@ import pytest
 from cpsnav.config import load_scenario
 from cpsnav.control import tracking_error
 from cpsnav.control.paths import random_path
+from cpsnav.launch import run
 from cpsnav.messages import Desired
 from cpsnav.nodes import make_node
 from cpsnav.paper import sim
 from cpsnav.record.read import read_run
-from cpsnav.runtime.launch import run
 
 DURATION_S = 6.0  # past the sliding time (about 3.7 s)
 

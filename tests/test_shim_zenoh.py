@@ -17,7 +17,7 @@ import yaml
 from channel.config import load_shim_config
 from channel.link import Link
 from channel.records import FateRecord
-from channel.zenoh_session import endpoint, free_port
+from cpsnav.zenoh_session import endpoint, free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 PEER = ROOT / "tests" / "zenoh_peer.py"
@@ -77,7 +77,7 @@ def test_subscriber_gets_exactly_the_offline_delivered_set(tmp_path):
         "--sub-done", f"{prefix}/done/sub",
     ]  # fmt: skip
     config = load_shim_config(cfg_path)
-    offline = Link(config.links[0], SEED)
+    offline = Link(config.links[0].name, config.links[0], SEED)
     expected = [r.seq for r in (offline.send(i * 1e-3) for i in range(N)) if r.delivered]
     assert 0 < len(expected) < N
 
@@ -124,7 +124,7 @@ def test_subscriber_gets_exactly_the_offline_delivered_set(tmp_path):
         FateRecord.from_dict(json.loads(line)) for line in records_path.read_text().splitlines()
     ]
     mine = [r for r in records if r.link == "data"]
-    replay = Link(config.links[0], SEED)
+    replay = Link(config.links[0].name, config.links[0], SEED)
     assert [replay.send(r.t_send) for r in mine] == mine
 
 
@@ -145,7 +145,7 @@ def test_config_error_exits_2_before_starting(tmp_path):
     bad.write_text("links:\n  - {name: a, source: x, destination: y, delay: {kind: uniform}}\n")
     proc = _run_shim("--config", str(bad))
     assert proc.returncode == 2
-    assert f"{bad}: links[0].delay.uniform.jitter_s: Field required" in proc.stderr
+    assert f"{bad}: links[0].delay.jitter_s: Field required" in proc.stderr
 
 
 def test_bad_seed_override_exits_2(tmp_path):

@@ -2,7 +2,7 @@
 
 import io
 
-from cpsnav.runtime.launch import StatusLine
+from cpsnav.launch import StatusLine
 
 
 class FakeRecorder:

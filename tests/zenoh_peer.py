@@ -16,7 +16,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from channel.zenoh_session import TokenWatch, open_session, wait_for_liveliness  # noqa: E402
+from cpsnav.zenoh_session import TokenWatch, open_session, wait_for_liveliness  # noqa: E402
 
 
 def run_pub(args: argparse.Namespace) -> int:

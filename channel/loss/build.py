@@ -11,16 +11,18 @@ from channel.loss.timed import TimedGilbertElliott
 
 def build_loss(spec: specs.LossSpec, seed: int, link: str) -> LossModel:
     """The model of `spec` on `link`, drawing from streams keyed by `link` under `seed`."""
-    params = spec.model_dump(exclude={"kind"})
     match spec:
         case specs.Bernoulli():
-            return Bernoulli(**params, seed=seed, link=link)
+            return Bernoulli(spec.p, seed=seed, link=link)
         case specs.GilbertElliott():
-            return GilbertElliott(**params, seed=seed, link=link)
+            return GilbertElliott(spec.p, spec.r, spec.loss_bad, spec.loss_good, seed=seed,
+                                  link=link)
         case specs.FourState():
-            return FourState(**params, seed=seed, link=link)
+            return FourState(spec.p13, spec.p31, spec.p32, spec.p23, spec.p14, seed=seed,
+                             link=link)
         case specs.TimedGilbertElliott():
-            return TimedGilbertElliott(**params, seed=seed, link=link)
+            return TimedGilbertElliott(spec.mean_good_s, spec.mean_bad_s, spec.loss_good,
+                                       spec.loss_bad, spec.radio, seed=seed, link=link)
         case specs.Outages():
             return Windows(spec.windows)
         case specs.Trace():

@@ -10,10 +10,10 @@ import json
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from channel.loss.base import LossDecision, LossModel, check_seq, check_seqs, check_times
 from channel.specs import check_windows
+from cpsnav.configbase import parse_yaml, read_text
 from cpsnav.errors import ConfigError
 
 
@@ -37,28 +37,18 @@ def parse_binary_trace(text: str, source: str) -> np.ndarray:
     return out
 
 
-def _read_text(path: str | Path) -> str:
-    try:
-        return Path(path).read_text()
-    except OSError as e:
-        raise ConfigError(f"{path}: cannot read: {e.strerror}") from e
-
-
 def read_binary_trace(path: str | Path) -> np.ndarray:
     """Read a per-packet 0/1 loss trace file (see `parse_binary_trace`)."""
-    return parse_binary_trace(_read_text(path), str(path))
+    return parse_binary_trace(read_text(path), str(path))
 
 
 def read_trace_spec_file(path: str | Path) -> tuple[np.ndarray | None, list | None]:
     """A trace file: (per-packet losses, None) or (None, intervals) for a mapping with either."""
-    text = _read_text(path)
+    text = read_text(path)
     head = text.lstrip()[:1]
     if head == "[" or head.isdigit():
         return parse_binary_trace(text, str(path)), None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise ConfigError(f"{path}: not valid YAML: {e}") from e
+    data = parse_yaml(text, str(path))
     if not isinstance(data, dict) or len({"losses", "intervals"} & data.keys()) != 1:
         raise ConfigError(f"{path}: expected a mapping with exactly one of losses, intervals")
     if "losses" in data:

@@ -7,6 +7,8 @@ from cpsnav.control.reference import ReferenceGenerator
 from cpsnav.control.smc import SwitchingSMC, surfaces
 from cpsnav.control.tracking import error_dynamics, tracking_error
 from cpsnav.control.yang_kim import YangKimSMC
+from cpsnav.errors import ConfigError
+from cpsnav.loader import load_object
 
 Controller = SwitchingSMC | KanayamaController | YangKimSMC
 
@@ -23,8 +25,24 @@ __all__ = [
 ]
 
 
-def make_controller(config: ControllerConfig) -> Controller:
-    """The controller `config.kind` names, with its gains (Yang & Kim run at `rate_hz`)."""
+def _user_law(config: ControllerConfig):
+    cls = load_object(config.law, "controller.law")
+    try:
+        law = cls(**config.params)
+    except Exception as e:  # noqa: BLE001 - user code: any failure is a config error
+        raise ConfigError(f"controller.law {config.law!r}: {type(e).__name__} building it "
+                          f"from controller.params {config.params!r}: {e}") from e
+    if not callable(getattr(law, "command", None)):
+        raise ConfigError(f"controller.law {config.law!r} has no method "
+                          f"command(xe, ye, te, vd, wd) -> (v, w)")
+    return law
+
+
+def make_controller(config: ControllerConfig):
+    """The controller `config.law` or `config.kind` names, with its gains or params (Yang &
+    Kim run at `rate_hz`)."""
+    if config.law is not None:
+        return _user_law(config)
     if config.kind == "switching_smc":
         return SwitchingSMC(config.k1, config.k2)
     if config.kind == "kanayama":

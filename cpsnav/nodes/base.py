@@ -1,7 +1,10 @@
-"""What every pure node shares: validated inputs, the newest message, increasing step times.
+"""What every pure node shares: its context, validated inputs, the newest message,
+increasing step times.
 
-A delivery is used only if it arrives on one of the node's input ports with that port's
-message type (cpsnav.runtime.ports) and well-formed fields (finite numbers, real booleans, a
+A node class is built as `cls(ctx)` from a NodeContext: its name and rate in the graph, the
+scenario, its validated params and the receiver policy of each of its inputs. A delivery is
+used only if it arrives on one of the node's input ports with that port's message type (the
+class's INPUTS) and well-formed fields (finite numbers, real booleans, a
 2-D uint16 depth image); anything else is ignored and counted in `dropped`, never raised.
 "Newest" is the largest message time `t` (the later delivery on ties); a message older than
 the one a node already holds (possible on a reordering channel) is ignored and counted in
@@ -11,20 +14,30 @@ the one a node already holds (possible on a reordering channel) is ignored and c
 import functools
 import math
 from collections.abc import Callable
-from dataclasses import fields
+from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 
+from channel.specs import ReceiverSpec
+from cpsnav.config import ScenarioConfig
 from cpsnav.messages import Message, Truth
-from cpsnav.runtime.node import NS_PER_S, Delivery, Node
-from cpsnav.runtime.ports import PORT_TYPES
+from cpsnav.node import Delivery, Node
 
 _INFINITE_OK = {(Truth, "clearance")}  # +-inf: no obstacle in the world
 
 
-def to_ns(t_s: float) -> int:
-    """A message time (seconds) back to the integer nanoseconds it was made from."""
-    return round(t_s * NS_PER_S)
+@dataclass(frozen=True)
+class NodeContext:
+    """What a node is built from: its name and rate in the graph, the scenario, its params
+    (the kind's `Params` model validated, or the mapping as given) and the receiver policy of
+    each of its inputs."""
+
+    name: str
+    rate_hz: float
+    scenario: ScenarioConfig
+    params: Any
+    receivers: dict[str, ReceiverSpec]
 
 
 def _number_ok(value: object, allow_inf: bool) -> bool:
@@ -78,13 +91,22 @@ def well_formed(msg: object, expected: type) -> bool:
 
 
 class PureNode(Node):
-    """A Node with input validation (`dropped`), staleness (`stale`) and a step-time guard."""
+    """A Node with input validation (`dropped`), staleness (`stale`) and a step-time guard.
 
-    def __init__(self, rate_hz: float):
-        super().__init__(self.KIND, rate_hz)
+    Subclasses take `ctx` (call `super().__init__(ctx)`); a kind with parameters declares
+    them as a pydantic model `Params` and finds them validated in `ctx.params`. `check(ctx)`
+    may raise ConfigError for a context the kind cannot run with; it is called when the
+    scenario is loaded, before anything starts."""
+
+    def __init__(self, ctx: NodeContext):
+        super().__init__(ctx.name, ctx.rate_hz)
         self.dropped = 0
         self.stale = 0
         self._t_step: int | None = None
+
+    @classmethod
+    def check(cls, ctx: NodeContext) -> None:
+        """Raise ConfigError if this kind cannot run in `ctx` (default: it always can)."""
 
     def advance(self, t_ns: int) -> int | None:
         """Record step time `t_ns`; return the previous one (None at the first step)."""
@@ -103,7 +125,7 @@ class PureNode(Node):
             if (
                 isinstance(item, Delivery)
                 and port in by_port
-                and well_formed(msg, PORT_TYPES[port])
+                and well_formed(msg, self.INPUTS[port])
             ):
                 by_port[port].append(msg)
             else:

@@ -5,10 +5,10 @@ robot.start), the latest Desired (v_d = w_d = 0 before any) and the latest Odome
 (robot.start before any).
 Inputs: `desired` (Desired), `odom` (Odometry). Outputs at every step t: `cmd` (Command v, w)
 and `reference` (Reference: the pose at t and the (v_d, w_d) that drives it from t on).
-Parameters: config.controller (kind, gains, rate_hz, reference_start), config.robot.start,
-and the receiver policy of the edge into `desired` (hold by default; `zero`/`hold_then_zero`
-stop the reference once the newest Desired is older than timeout_s, e.g. when the depth link
-is down).
+Parameters: scenario.controller (kind or a user law, gains, rate_hz, reference_start),
+scenario.robot.start, and the receiver policy of the edge into `desired` (hold by default;
+`zero`/`hold_then_zero` stop the reference from timeout_s after the newest Desired on, e.g.
+when the depth link is down).
 
 Step t: integrate (24) from the previous step to t with the desired in force, then take the
 newest inputs, compute (25) from the odometry pose and the command of make_controller.
@@ -17,27 +17,34 @@ newest inputs, compute (25) from the odometry pose and the command of make_contr
 import numpy as np
 
 from channel.timing import ReceiverPolicy
-from cpsnav.config import ScenarioConfig
 from cpsnav.control import ReferenceGenerator, make_controller, tracking_error
-from cpsnav.graph import receiver
 from cpsnav.messages import Command, Desired, Odometry, Reference
-from cpsnav.nodes.base import PureNode
-from cpsnav.runtime.node import NS_PER_S, Delivery, Emit, seconds
+from cpsnav.node import NS_PER_S, Delivery, Emit, seconds, to_ns
+from cpsnav.nodes.base import NodeContext, PureNode
 
 
 class ControllerNode(PureNode):
-    KIND = "controller"
-    INPUTS = ("desired", "odom")
-    OUTPUTS = ("cmd", "reference")
+    INPUTS = {"desired": Desired, "odom": Odometry}
+    OUTPUTS = {"cmd": Command, "reference": Reference}
+    ZERO_INPUTS = frozenset({"desired"})
 
-    def __init__(self, config: ScenarioConfig):
-        super().__init__(config.controller.rate_hz)
+    @classmethod
+    def default_rate_hz(cls, scenario) -> float:
+        return scenario.controller.rate_hz
+
+    @classmethod
+    def check(cls, ctx: NodeContext) -> None:
+        make_controller(ctx.scenario.controller)  # a user law imports and builds
+
+    def __init__(self, ctx: NodeContext):
+        super().__init__(ctx)
+        config = ctx.scenario
         self.controller = make_controller(config.controller)
         start = config.robot.start
         ref = config.controller.reference_start or start
         self.reference = ReferenceGenerator(ref.x, ref.y, ref.theta)
         self.desired: Desired | None = None
-        self._policy = ReceiverPolicy(receiver(config, self.KIND, "desired"), zero=(0.0, 0.0))
+        self._policy = ReceiverPolicy(ctx.receivers["desired"], zero=(0.0, 0.0))
         self._speeds = (0.0, 0.0)
         self.odom: Odometry | None = None
         self._start = (start.x, start.y, start.theta)
@@ -61,11 +68,11 @@ class ControllerNode(PureNode):
         t = seconds(t_ns)
         if self.desired is not None:
             last = (self.desired.v_d, self.desired.w_d)
-            self._speeds = self._policy.value(t, last, self.desired.t)
+            self._speeds = self._policy.value(t_ns, last, to_ns(self.desired.t))
         vd, wd = self._speeds
         xe, ye, te = tracking_error(pose, self.reference.pose)  # (25)
-        v, w = self.controller.command(xe, ye, te, vd, wd)  # (35) or a baseline
+        v, w = self.controller.command(xe, ye, te, vd, wd)  # (35), a baseline or a user law
         return [
-            Emit("cmd", Command(t, v, w)),
+            Emit("cmd", Command(t, float(v), float(w))),
             Emit("reference", Reference(t, *self.reference.pose, vd, wd)),
         ]

@@ -3,29 +3,33 @@
 State: the newest frame used so far (to tell a new frame from none). Inputs: `frame`
 (DepthFrame). Outputs: `desired` (Desired: v_d (4), w_d (2)/(3), x_c (11), facing) at a step
 when a new frame arrived since the previous step; nothing when none did (a lost frame: the
-controller keeps the desired it has). Parameters: config.guidance, config.sensor (the camera
-the frames come from), config.robot.width. With config.guidance.script (Section VII's cases)
-it ignores the frames and emits the scripted (v_d, w_d) at t at every step (x_c = 0).
+controller keeps the desired it has). Parameters: scenario.guidance, scenario.sensor (the
+camera the frames come from), scenario.robot.width. With scenario.guidance.script (Section
+VII's cases) it ignores the frames and emits the scripted (v_d, w_d) at t at every step
+(x_c = 0).
 """
 
 import numpy as np
 
-from cpsnav.config import ScenarioConfig
 from cpsnav.control.paths import script_path
 from cpsnav.guidance import Guidance
 from cpsnav.messages import DepthFrame, Desired
-from cpsnav.nodes.base import PureNode
-from cpsnav.runtime.node import Delivery, Emit, seconds
+from cpsnav.node import Delivery, Emit, seconds
+from cpsnav.nodes.base import NodeContext, PureNode
 from cpsnav.sensing import DepthCamera
 
 
 class GuidanceNode(PureNode):
-    KIND = "guidance"
-    INPUTS = ("frame",)
-    OUTPUTS = ("desired",)
+    INPUTS = {"frame": DepthFrame}
+    OUTPUTS = {"desired": Desired}
 
-    def __init__(self, config: ScenarioConfig):
-        super().__init__(config.guidance.rate_hz)
+    @classmethod
+    def default_rate_hz(cls, scenario) -> float:
+        return scenario.guidance.rate_hz
+
+    def __init__(self, ctx: NodeContext):
+        super().__init__(ctx)
+        config = ctx.scenario
         camera = DepthCamera(config.sensor)
         self.guidance = Guidance(config.guidance, camera, robot_width=config.robot.width)
         self._shape = camera.shape

@@ -6,7 +6,7 @@ Inputs: `truth` (Truth, every plant step), `reference` (Reference, every control
 Outputs: `signals` (MonitorSample) for every truth sample during a hold (truth.t > t_cmd):
 e1 with the right side of (56), both sides of (57), their verdicts, and at truth.t z1 (37),
 the smallest eigenvalue of Theorem 1's Q and Theorem 2's assumption.
-Parameters: config.controller.k1, k2 (the gains of (35)), robot.plant_rate_hz (its rate).
+Parameters: scenario.controller.k1, k2 (the gains of (35)), robot.plant_rate_hz (its rate).
 
 The reference at any time tau is the latest sample at or before tau propagated by (24) with
 its (v_d, w_d): the trajectory the controller's own generator follows (bit for bit at the
@@ -22,11 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cpsnav.config import ScenarioConfig
 from cpsnav.control import ReferenceGenerator, surfaces, tracking_error
 from cpsnav.messages import MonitorSample, Reference, Truth
-from cpsnav.nodes.base import PureNode, to_ns
-from cpsnav.runtime.node import NS_PER_S, Delivery, Emit
+from cpsnav.node import NS_PER_S, Delivery, Emit, to_ns
+from cpsnav.nodes.base import NodeContext, PureNode
 from cpsnav.stability import (
     Errors,
     burst_conditions,
@@ -48,13 +47,16 @@ class Hold:
 
 
 class MonitorNode(PureNode):
-    KIND = "monitor"
-    INPUTS = ("truth", "reference")
-    OUTPUTS = ("signals",)
+    INPUTS = {"truth": Truth, "reference": Reference}
+    OUTPUTS = {"signals": MonitorSample}
 
-    def __init__(self, config: ScenarioConfig):
-        super().__init__(config.robot.plant_rate_hz)
-        self.k1, self.k2 = config.controller.k1, config.controller.k2
+    @classmethod
+    def default_rate_hz(cls, scenario) -> float:
+        return scenario.robot.plant_rate_hz
+
+    def __init__(self, ctx: NodeContext):
+        super().__init__(ctx)
+        self.k1, self.k2 = ctx.scenario.controller.k1, ctx.scenario.controller.k2
         self.hold: Hold | None = None
         self.holds = 0
         self.missed_holds = 0

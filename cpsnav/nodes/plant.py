@@ -3,8 +3,8 @@
 State: the Plant (pose, applied speeds, contacts), the actuator's command (zero before any)
 and the step time it arrived t_cmd. Inputs: `cmd` (Command). Outputs at every step t:
 `pose` (Pose), `odom` (Odometry), `truth` (Truth), and `event` (Collision) per contact that
-began since the previous step. Parameters: config.robot (start, radius, plant rate, limits,
-stop_on_contact), config.world, and the receiver policy of the edge into `cmd`.
+began since the previous step. Parameters: scenario.robot (start, radius, plant rate,
+limits, stop_on_contact), scenario.world, and the receiver policy of the edge into `cmd`.
 
 Step t: integrate from the previous step to t with the command in force; then the newest
 command of the inbox reaches the actuator (t_cmd = t) and acts from t on. The actuator holds
@@ -18,44 +18,43 @@ Truth.t > Truth.t_cmd a step during a hold.
 
 import numpy as np
 
-from cpsnav.config import ScenarioConfig
-from cpsnav.graph import receiver
+from channel.timing import ReceiverPolicy
 from cpsnav.messages import Collision, Command, Odometry, Pose, Truth
-from cpsnav.nodes.base import PureNode
+from cpsnav.node import NS_PER_S, Delivery, Emit, seconds
+from cpsnav.nodes.base import NodeContext, PureNode
 from cpsnav.plant import Plant
-from cpsnav.runtime.node import NS_PER_S, Delivery, Emit, seconds
 from cpsnav.world import World
 
 
 class PlantNode(PureNode):
-    KIND = "plant"
-    INPUTS = ("cmd",)
-    OUTPUTS = ("pose", "odom", "truth", "event")
+    INPUTS = {"cmd": Command}
+    OUTPUTS = {"pose": Pose, "odom": Odometry, "truth": Truth, "event": Collision}
+    ZERO_INPUTS = frozenset({"cmd"})
 
-    def __init__(self, config: ScenarioConfig):
-        super().__init__(config.robot.plant_rate_hz)
+    @classmethod
+    def default_rate_hz(cls, scenario) -> float:
+        return scenario.robot.plant_rate_hz
+
+    def __init__(self, ctx: NodeContext):
+        super().__init__(ctx)
+        config = ctx.scenario
         self.plant = Plant(config.robot, World(config.world, config.robot.radius))
-        policy = receiver(config, self.KIND, "cmd")
-        timeout = None if policy.kind == "hold" else policy.timeout_s
-        self._watchdog_ns = None if timeout is None else round(timeout * NS_PER_S)
+        self._policy = ReceiverPolicy(ctx.receivers["cmd"], zero=(0.0, 0.0))
         self.command: Command | None = None  # the last command the actuator got
         self.t_cmd_ns: int | None = None
         self._events = 0
 
     def command_at(self, t_ns: int) -> tuple[float, float]:
         """The (v, w) the actuator applies from `t_ns` on (until the next step)."""
-        if self.command is None:
-            return 0.0, 0.0
-        if self._watchdog_ns is not None and t_ns >= self.t_cmd_ns + self._watchdog_ns:
-            return 0.0, 0.0
-        return self.command.v, self.command.w
+        last = None if self.command is None else (self.command.v, self.command.w)
+        return self._policy.value(t_ns, last, self.t_cmd_ns)
 
     def _integrate(self, t0: int, t1: int) -> None:
         """Hold the command in force over (t0, t1], split where the watchdog fires."""
         cuts = [t0, t1]
-        if self.command is not None and self._watchdog_ns is not None:
-            off = self.t_cmd_ns + self._watchdog_ns
-            if t0 < off < t1:
+        if self.command is not None:
+            off = self._policy.zero_from(self.t_cmd_ns)
+            if off is not None and t0 < off < t1:
                 cuts.insert(1, off)
         for a, b in zip(cuts[:-1], cuts[1:], strict=True):
             self.plant.step(*self.command_at(a), (b - a) / NS_PER_S)  # (1)

@@ -3,26 +3,30 @@
 State: the latest robot pose received (robot.start before any), the noise bank.
 Inputs: `pose` (Pose, the physical link from the plant). Outputs: `frame` (DepthFrame, uint16
 millimetres, 0 = invalid) at every step, rendered at the latest pose.
-Parameters: config.sensor (intrinsics, mount, range, noise, rate_hz), config.world.obstacles.
+Parameters: scenario.sensor (intrinsics, mount, range, noise, rate_hz),
+scenario.world.obstacles.
 Randomness: a NoiseBank drawn from the step generator on the first step, then its windows.
 """
 
 import numpy as np
 
-from cpsnav.config import ScenarioConfig
 from cpsnav.messages import DepthFrame, Pose
-from cpsnav.nodes.base import PureNode
-from cpsnav.runtime.node import Delivery, Emit, seconds
+from cpsnav.node import Delivery, Emit, seconds
+from cpsnav.nodes.base import NodeContext, PureNode
 from cpsnav.sensing import DepthCamera, NoiseBank
 
 
 class SensorNode(PureNode):
-    KIND = "sensor"
-    INPUTS = ("pose",)
-    OUTPUTS = ("frame",)
+    INPUTS = {"pose": Pose}
+    OUTPUTS = {"frame": DepthFrame}
 
-    def __init__(self, config: ScenarioConfig):
-        super().__init__(config.sensor.rate_hz)
+    @classmethod
+    def default_rate_hz(cls, scenario) -> float:
+        return scenario.sensor.rate_hz
+
+    def __init__(self, ctx: NodeContext):
+        super().__init__(ctx)
+        config = ctx.scenario
         self.camera = DepthCamera(config.sensor)
         self.obstacles = list(config.world.obstacles)
         start = config.robot.start

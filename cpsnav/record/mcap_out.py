@@ -17,13 +17,13 @@ import functools
 import json
 import math
 from dataclasses import fields
+from importlib import metadata
 from typing import Any, BinaryIO
 
 import numpy as np
 import orjson
 
 from channel.records import FateRecord
-from cpsnav import __version__
 from cpsnav.config import Box, Cylinder, Wall, WorldConfig
 from cpsnav.messages import TYPES, Pose
 from cpsnav.record.mcap_writer import ChunkedWriter
@@ -203,7 +203,7 @@ class McapOut:
 
     def __init__(self, stream: BinaryIO):
         self._stream = stream
-        self._writer = ChunkedWriter(stream, library=f"cpsnav/{__version__}")
+        self._writer = ChunkedWriter(stream, library=f"cpsnav/{metadata.version('cpsnav')}")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
 

@@ -19,16 +19,12 @@ from mcap.records import Channel, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
 from cpsnav.config import ScenarioConfig
-from cpsnav.errors import CpsnavError
+from cpsnav.errors import RecordingError
 from cpsnav.record.recorder import RUN_METADATA, SUMMARY_NAME, VIOLATIONS_TOPIC
 
 MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEAD = struct.Struct("<BQ")
 FOOTER_OPCODE = 0x02
-
-
-class RecordingError(CpsnavError, ValueError):
-    """A file is not a readable MCAP recording."""
 
 
 def complete_prefix(f: BinaryIO) -> int:

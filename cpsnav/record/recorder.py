@@ -29,7 +29,6 @@ from typing import Any, Literal
 from channel.records import FateRecord
 from cpsnav.atomic import write_json_atomic
 from cpsnav.config import ScenarioConfig
-from cpsnav.graph import edges
 from cpsnav.messages import DepthFrame, Message, MonitorSample, Pose, encode
 from cpsnav.record import mcap_out
 from cpsnav.record.hashing import ContentHash
@@ -82,7 +81,7 @@ class Recorder:
         self._out = mcap_out.McapOut(open(self.mcap_path, "wb"))
         self._channels: dict[tuple[str, str], int] = {}  # (node, port) -> channel id
         self._fates = 0
-        self._ideal = frozenset(e.name for e in edges(config) if e.channel is None)
+        self._ideal = frozenset(e.label for e in config.graph.edges if e.channel is None)
         self._closed = False
         self._out.metadata(RUN_METADATA, {
             "config": config.model_dump_json(by_alias=True),

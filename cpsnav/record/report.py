@@ -15,10 +15,10 @@ import numpy as np
 
 from cpsnav.control.smc import surfaces
 from cpsnav.plotting import plt, save_figure
+from cpsnav.record.panels import draw_series, draw_trajectories, draw_velocity
 from cpsnav.record.read import Recording, read_run, summary_of
 from cpsnav.record.recorder import MCAP_NAME
 from cpsnav.record.summary import hold_intervals, tracking_errors
-from cpsnav.report import draw_series, draw_trajectories, draw_velocity
 
 
 class RunData:

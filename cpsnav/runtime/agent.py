@@ -1,16 +1,16 @@
 """The generic agent: one node bound to the Zenoh bus, one OS process.
 
-`python -m agents.<kind> --connect tcp/127.0.0.1:PORT --prefix cpsnav/<run id>
- --config FILE --mode lockstep|realtime`
+`serve(graph, name, node, connect, prefix, mode)` runs node `name` of `graph` (the entry
+point is `python -m agents.node --name NAME ...`, which builds the node from the scenario).
 
 The agent opens a loopback peer session connected to the launcher, declares one wildcard
-inbox subscriber `<prefix>/in/<kind>/**` (the hub's messages arrive in the order sent), in
+inbox subscriber `<prefix>/in/<name>/**` (the hub's messages arrive in the order sent), in
 lockstep one subscriber to the batches of each upstream node, its publishers, then the
-liveliness token `<prefix>/alive/<kind>` (ready).
+liveliness token `<prefix>/alive/<name>` (ready).
 - lockstep: after `start`, once it sees the tokens of its downstream nodes and the
   recorder (so its session knows their subscribers: a peer learns a peer's declarations on
   their direct link, the token last), the agent runs every step its upstream nodes'
-  progress allows (cpsnav.runtime.peer) with the node's generator named_rng(seed, kind),
+  progress allows (cpsnav.runtime.peer) with the node's generator named_rng(seed, name),
   decides its out-edges' fates, and publishes one batch (cpsnav.runtime.wire) per run of
   steps, and a bulk of them every BULK_NS of sim time; then it waits for the next upstream
   batch (a node no other node waits on reads the bulks). When it has run its last step it
@@ -19,42 +19,44 @@ liveliness token `<prefix>/alive/<kind>` (ready).
   a raw 8-byte stamp on the same session (cpsnav.runtime.wire PROBE), and its report gives
   the one-way latency of its upstream nodes' probes beside that of their batches.
 - realtime: after `start` (t0 on the shared monotonic clock), step k runs at t0 plus its
-  step time (cpsnav.runtime.node.step_time) with the arrivals since the previous step as
+  step time (cpsnav.node.step_time) with the arrivals since the previous step as
   its inbox; at `stop` it publishes a report (per-port latency, lateness and period jitter
   of its steps).
-It leaves on `stop`, SIGINT or SIGTERM, or when the hub's token disappears, and always
-closes its session. An exception in the node ends the process with status 1 and a traceback
-on stderr (the launcher reports it with the node's name).
+Every emit is checked against the node's declared outputs (a wrong port or message type is a
+ContractError naming the node). It leaves on `stop`, SIGINT or SIGTERM, or when the hub's
+token disappears, and always closes its session. An exception in the node ends the process
+with status 1 and a traceback on stderr (the launcher reports it with the node's name).
 """
 
-import argparse
 import logging
 import queue
 import signal
-import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import zenoh
 
-from channel.zenoh_session import TokenWatch, close_quietly, loopback_config
-from cpsnav.config import ScenarioConfig
-from cpsnav.errors import CpsnavError, MessageError
-from cpsnav.graph import end_ns
+from cpsnav.errors import MessageError, ProtocolError
+from cpsnav.graph import Graph
 from cpsnav.messages import decode, encode
-from cpsnav.nodes import make_node
+from cpsnav.node import NS_PER_S, Delivery, Node, NodeSpec, check_emit, step_time
 from cpsnav.runtime import wire
-from cpsnav.runtime.node import NS_PER_S, Delivery, Node, step_time
 from cpsnav.runtime.peer import PeerSchedule
 from cpsnav.seeding import named_rng
+from cpsnav.zenoh_session import (
+    TokenWatch,
+    close_quietly,
+    loopback_config,
+    subscribe_queue,
+    undeclare_quietly,
+)
 
 log = logging.getLogger("cpsnav.agent")
 _POLL_S = 0.2
 _PEERS_TIMEOUT_S = 60.0
-# Steps per batch: the sensor publishes every frame at once, so guidance works on frame k
-# while the sensor renders k + 1 (results never depend on it).
+# Steps per batch, by node kind: the sensor publishes every frame at once, so guidance works
+# on frame k while the sensor renders k + 1 (results never depend on it).
 MAX_BATCH = {"sensor": 1}
 BULK_NS = 100_000_000  # sim time between two bulks of a node (and its last one at the end)
 
@@ -91,32 +93,26 @@ class Pending:
 _HUB_GONE = ("", b"", b"", 0)  # inbox sentinel: the hub's liveliness token went away
 
 
-class ProtocolError(CpsnavError, RuntimeError):
-    """A message on the bus broke its protocol (a bug, never a network condition)."""
-
-
 class Agent:
     """A node on a session: inbox queue, publishers, token. `close()` when done."""
 
-    def __init__(self, session: zenoh.Session, node: Node, kind: str, prefix: str, seed: int,
-                 upstream: list[str] = (), stream: str = "batch", probe: bool = False):
-        self.node, self.kind, self.prefix = node, kind, prefix
-        self.rng: np.random.Generator = named_rng(seed, kind)
+    def __init__(self, session: zenoh.Session, node: Node, name: str, spec: NodeSpec,
+                 prefix: str, seed: int, upstream: list[str] = (), stream: str = "batch",
+                 probe: bool = False):
+        self.node, self.name, self.spec, self.prefix = node, name, spec, prefix
+        self.rng: np.random.Generator = named_rng(seed, name)
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
         self.stop = threading.Event()
-        self.seq = {port: 0 for port in node.OUTPUTS}
+        self.seq = dict.fromkeys(spec.outputs, 0)
         block = zenoh.CongestionControl.BLOCK
         self.pubs = {
             leaf: session.declare_publisher(
-                wire.out_key(prefix, kind, leaf), congestion_control=block
+                wire.out_key(prefix, name, leaf), congestion_control=block
             )
-            for leaf in (*node.OUTPUTS, "batch", "bulk", "report")
+            for leaf in (*spec.outputs, "batch", "bulk", "report")
         }
-        # Callbacks run on Zenoh's receiving thread (not a Python thread of their own): one
-        # wakeup less per hop. They only stamp, copy and enqueue.
-        on_sample = zenoh.handlers.Callback(self._on_sample, indirect=False)
-        self._subs = [session.declare_subscriber(key, on_sample) for key in (
-            wire.in_key(prefix, kind, "**"), *(wire.out_key(prefix, up, stream)
+        self._subs = [subscribe_queue(session, key, self.inbox.put) for key in (
+            wire.in_key(prefix, name, "**"), *(wire.out_key(prefix, up, stream)
                                                 for up in upstream)
         )]
         self.probe_ns: dict[str, list[int]] = {up: [] for up in upstream} if probe else {}
@@ -126,17 +122,14 @@ class Agent:
             on_probe = zenoh.handlers.Callback(self._on_probe, indirect=False)
             self._subs += [session.declare_subscriber(wire.probe_key(prefix, up, stream),
                                                       on_probe) for up in upstream]
-            self.probes = {leaf: session.declare_publisher(wire.probe_key(prefix, kind, leaf),
+            self.probes = {leaf: session.declare_publisher(wire.probe_key(prefix, name, leaf),
                                                            congestion_control=block)
                            for leaf in ("batch", "bulk")}
         self._hub = session.liveliness().declare_subscriber(
             wire.alive_key(prefix, "hub"), self._on_hub
         )
         self.peers = TokenWatch(session, wire.alive_key(prefix, "*"))
-        self._token = session.liveliness().declare_token(wire.alive_key(prefix, kind))
-
-    def _on_sample(self, sample: zenoh.Sample) -> None:
-        self.inbox.put(wire.received(sample))
+        self._token = session.liveliness().declare_token(wire.alive_key(prefix, name))
 
     def _on_probe(self, sample: zenoh.Sample) -> None:
         arrival = time.monotonic_ns()
@@ -152,11 +145,7 @@ class Agent:
             self.inbox.put(_HUB_GONE)
 
     def close(self) -> None:
-        for entity in (self._token, self.peers, self._hub, *self._subs):
-            try:
-                entity.undeclare()
-            except Exception as e:  # a closing session may refuse; closing it cleans up
-                log.debug("undeclare failed: %s", e)
+        undeclare_quietly(self._token, self.peers, self._hub, *self._subs)
 
     def _next(self, timeout: float) -> tuple[str, wire.Header, bytes, int] | None:
         """The next inbox item (key, header, payload, arrival monotonic ns); None on timeout
@@ -166,7 +155,7 @@ class Agent:
         except queue.Empty:
             return None
         if item is _HUB_GONE:
-            log.warning("%s: the hub went away; leaving", self.kind)
+            log.warning("%s: the hub went away; leaving", self.name)
             self.stop.set()
             return None
         key, att, payload, arrival = item
@@ -204,8 +193,8 @@ class Agent:
             elif isinstance(head, wire.StopHeader):
                 return
             else:
-                raise ProtocolError(f"{self.kind}: unexpected {type(head).__name__} on {key}")
-        report = {"node": self.kind, "steps": sched.next, "hop_ns": hops, "busy_ns": busy,
+                raise ProtocolError(f"{self.name}: unexpected {type(head).__name__} on {key}")
+        report = {"node": self.name, "steps": sched.next, "hop_ns": hops, "busy_ns": busy,
                   "probe_ns": self.probe_ns, "probes_malformed": self.probes_malformed}
         self.pubs["report"].put(wire.encode_report(report), attachment=wire.ReportHeader().pack())
         while not self.stop.is_set():  # until stop: late batches of upstream nodes are ignored
@@ -223,7 +212,7 @@ class Agent:
                 return False
             if time.monotonic() > deadline:
                 missing = sorted(needed - self.peers.alive)
-                raise ProtocolError(f"{self.kind}: no liveliness token {missing[0]} after "
+                raise ProtocolError(f"{self.name}: no liveliness token {missing[0]} after "
                                     f"{_PEERS_TIMEOUT_S:g} s")
             self.peers.wait(0.05, count=len(self.peers.alive) + 1)
         return True
@@ -236,6 +225,7 @@ class Agent:
         items, chunks = [], []
         for t_ns, inbox in steps:
             for e in self.node.step(t_ns, inbox, self.rng):
+                check_emit(self.name, self.spec, e)
                 data = encode(e.msg)
                 seq = self.seq[e.port]
                 self.seq[e.port] = seq + 1
@@ -277,7 +267,7 @@ class Agent:
             if due is not None and now >= due:
                 lateness.append(now - due)
                 for e in self.node.step(t_ns, inbox, self.rng):
-                    self._publish(e.port, t_ns, e.msg)
+                    self._publish(e.port, t_ns, check_emit(self.name, self.spec, e).msg)
                 inbox = []
                 k += 1
                 continue
@@ -294,12 +284,12 @@ class Agent:
                 except MessageError as e:  # dropped and counted, never fatal
                     malformed += 1
                     if malformed == 1:
-                        log.warning("%s: dropped a malformed message on %s: %s", self.kind, key, e)
+                        log.warning("%s: dropped a malformed message on %s: %s", self.name, key, e)
             elif isinstance(head, wire.StopHeader):
                 break
             else:
-                raise ProtocolError(f"{self.kind}: unexpected {type(head).__name__} on {key}")
-        report = {"node": self.kind, "steps": k, "latency_ns": latency, "lateness_ns": lateness,
+                raise ProtocolError(f"{self.name}: unexpected {type(head).__name__} on {key}")
+        report = {"node": self.name, "steps": k, "latency_ns": latency, "lateness_ns": lateness,
                   "period_ns": period, "malformed": malformed}
         self.pubs["report"].put(wire.encode_report(report), attachment=wire.ReportHeader().pack())
 
@@ -313,56 +303,32 @@ class Agent:
                 return head.t0_ns
             if isinstance(head, wire.StopHeader):
                 return None
-            raise ProtocolError(f"{self.kind}: {type(head).__name__} on {key} before start")
+            raise ProtocolError(f"{self.name}: {type(head).__name__} on {key} before start")
         return None
 
 
-def _parse_args(kind: str, argv: list[str] | None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog=f"python -m agents.{kind}", description=f"the {kind} agent")
-    p.add_argument("--connect", required=True, help="the launcher's endpoint tcp/127.0.0.1:PORT")
-    p.add_argument("--prefix", required=True, help="the run's key prefix, cpsnav/<run id>")
-    p.add_argument("--config", required=True, help="the resolved scenario config (JSON)")
-    p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
-    p.add_argument("--probe", action="store_true",
-                   help="lockstep: send a raw Zenoh probe before each batch (cpsnav.runtime.wire)")
-    p.add_argument("--log-level", default="WARNING")
-    return p.parse_args(argv)
-
-
-def serve(node: Node, kind: str, config: ScenarioConfig, connect: str, prefix: str,
-          mode: str, probe: bool = False) -> int:
-    """Bind `node` to the bus at `connect` under `prefix` and run until stopped."""
+def serve(graph: Graph, name: str, node: Node, connect: str, prefix: str, mode: str,
+          probe: bool = False) -> int:
+    """Bind node `name` of `graph` to the bus at `connect` under `prefix`; run until
+    stopped."""
     session = zenoh.open(loopback_config(connect=[connect]))
     agent = None
     try:
-        sched = PeerSchedule(config, kind, MAX_BATCH.get(kind)) if mode == "lockstep" else None
+        batch = MAX_BATCH.get(graph.nodes[name].kind)
+        sched = PeerSchedule(graph, name, batch) if mode == "lockstep" else None
         upstream = [] if sched is None else sorted(sched.progress)
         stream = "batch" if sched is None else sched.stream
-        agent = Agent(session, node, kind, prefix, config.run.seed, upstream, stream,
-                      probe and sched is not None)
+        agent = Agent(session, node, name, graph.nodes[name].spec, prefix, graph.seed,
+                      upstream, stream, probe and sched is not None)
         stop = agent.stop
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
         if sched is not None:
             agent.run_lockstep(sched)
         else:
-            agent.run_realtime(end_ns(config))
+            agent.run_realtime(graph.end_ns)
     finally:
         if agent is not None:
             agent.close()
         close_quietly(session)
     return 0
-
-
-def main(kind: str, argv: list[str] | None = None) -> int:
-    """Entry point of `python -m agents.<kind>`."""
-    args = _parse_args(kind, argv)
-    logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
-                        format=f"%(asctime)s {kind} %(levelname)s %(message)s")
-    config = ScenarioConfig.model_validate_json(Path(args.config).read_text())
-    node = make_node(kind, config)
-    try:
-        return serve(node, kind, config, args.connect, args.prefix, args.mode, args.probe)
-    except MessageError as e:
-        log.error("%s: malformed message on the bus: %s", kind, e)
-        return 1

@@ -2,7 +2,8 @@
 
 State: the scheduler, one node and one generator per node (named_rng(seed, node name),
 created once and passed to every step), a per-(node, port) emit counter. Inputs: the
-scenario config. Outputs: every emit and edge fate to the sink, a `RunOutcome`.
+scenario's Graph and a factory that builds each node by name. Outputs: every emit (checked
+against its node's declared outputs) and edge fate to the sink, a `RunOutcome`.
 """
 
 import time
@@ -11,9 +12,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
-from cpsnav.config import ScenarioConfig
+from cpsnav.graph import Graph
+from cpsnav.node import NS_PER_S, Emit, Node, check_emit
 from cpsnav.runtime.lockstep import Grant, LockstepScheduler
-from cpsnav.runtime.node import NS_PER_S, Emit, Node
 from cpsnav.runtime.sink import Sink
 from cpsnav.seeding import named_rng
 
@@ -35,8 +36,9 @@ class RunOutcome:
 
 
 class _Run:
-    def __init__(self, config: ScenarioConfig, sink: Sink, on_progress, realtime: bool):
-        self.config = config
+    def __init__(self, graph: Graph, factory: Callable[[str], Node], sink: Sink, on_progress,
+                 realtime: bool):
+        self.graph, self.factory = graph, factory
         self.sink = sink
         self.on_progress = on_progress
         self.realtime = realtime
@@ -49,13 +51,11 @@ class _Run:
         self.reported_ns = -1
 
     def build(self) -> None:
-        from cpsnav.nodes import make_node  # the nodes package may be absent for this module
-
-        self.sched = LockstepScheduler(self.config)
+        self.sched = LockstepScheduler(self.graph)
         for name in self.sched.nodes:
-            self.where = f"make_node({name!r})"
-            self.nodes[name] = make_node(name, self.config)
-            self.rngs[name] = named_rng(self.config.run.seed, name)
+            self.where = f"building node {name}"
+            self.nodes[name] = self.factory(name)
+            self.rngs[name] = named_rng(self.graph.seed, name)
 
     def loop(self, start: float) -> None:
         sched = self.sched
@@ -75,10 +75,12 @@ class _Run:
 
     def run_grant(self, g: Grant) -> None:
         node, rng, sink = self.nodes[g.node], self.rngs[g.node], self.sink
+        spec = self.graph.nodes[g.node].spec
         emitted: list[tuple[int, Emit]] = []
         for t_ns, inbox in zip(g.steps, g.deliveries, strict=True):
             self.where = f"node {g.node} at t={t_ns / NS_PER_S:.3f} s"
             for e in node.step(t_ns, inbox, rng):
+                check_emit(g.node, spec, e)
                 key = (g.node, e.port)
                 seq = self.seq.get(key, 0)
                 self.seq[key] = seq + 1
@@ -112,12 +114,13 @@ class _Run:
 
 
 def run_inproc(
-    config: ScenarioConfig,
+    graph: Graph,
+    factory: Callable[[str], Node],
     sink: Sink,
     on_progress: Callable[[float], None] | None = None,
     realtime: bool = False,
 ) -> RunOutcome:
-    """Run the scenario's graph in this process until run.duration_s.
+    """Run `graph` in this process until its end, each node built by `factory(name)`.
 
     Every emit goes to `sink.on_emit` (payload None) and every edge decision to
     `sink.on_fate`. `on_progress(sim_time_s)` is called about every 0.5 s of sim time and
@@ -128,7 +131,7 @@ def run_inproc(
     sink; any other exception also gives "aborted" with its text (and traceback) in the
     outcome; nothing is re-raised, the caller decides the exit code.
     """
-    run = _Run(config, sink, on_progress, realtime)
+    run = _Run(graph, factory, sink, on_progress, realtime)
     start = _clock()
     try:
         run.build()

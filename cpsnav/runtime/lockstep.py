@@ -2,11 +2,11 @@
 
 The in-process bus runs on it; over Zenoh every agent keeps its own share of the same rules
 (cpsnav.runtime.peer).
-State: per node, its step times (cpsnav.runtime.node.step_time, <= end_ns), the first step
+State: per node, its step times (cpsnav.node.step_time, <= end_ns), the first step
 not yet granted, the first step not yet completed, busy or idle, and the deliveries waiting
 for each of its future steps; one seeded channel Link per edge. Inputs: `complete(node,
 emitted)`. Outputs: `grants()` and the `Routed` record of every (emit, edge) pair.
-Parameters: the scenario config.
+Parameters: the scenario's Graph (cpsnav.graph).
 
 Semantics (issue 4, the same on every bus):
 - a message emitted at t_send on an edge is offered to that edge's Link at t_send (seconds),
@@ -31,11 +31,9 @@ from dataclasses import dataclass
 
 from channel.link import Link
 from channel.records import FateRecord
-from cpsnav.config import ScenarioConfig
-from cpsnav.graph import build_links, edges, end_ns, node_rates
+from cpsnav.graph import Graph
 from cpsnav.messages import Message
-from cpsnav.runtime.node import NS_PER_S, Delivery, Emit, step_time, step_times
-from cpsnav.runtime.ports import NODE_PORTS
+from cpsnav.node import NS_PER_S, Delivery, Emit, step_time, step_times
 
 
 class StepInboxes:
@@ -103,7 +101,7 @@ class _NodeState:
     __slots__ = ("name", "inboxes", "times", "n_steps", "next", "done", "busy", "upstream",
                  "routes", "outputs")
 
-    def __init__(self, name: str, rate_hz: float, end_ns: int):
+    def __init__(self, name: str, rate_hz: float, end_ns: int, outputs: frozenset[str]):
         self.name = name
         self.inboxes = StepInboxes(rate_hz, end_ns)
         self.times, self.n_steps = self.inboxes.times, self.inboxes.n_steps
@@ -112,21 +110,21 @@ class _NodeState:
         self.busy = False
         self.upstream: list[_NodeState] = []
         self.routes: dict[str, list[_Route]] = {}
-        self.outputs = frozenset(NODE_PORTS[name][1])
+        self.outputs = outputs
 
 
 class LockstepScheduler:
     """Grants steps to idle nodes and routes their emits through the edges' Links."""
 
-    def __init__(self, config: ScenarioConfig):
-        self.end_ns = end_ns(config)
+    def __init__(self, graph: Graph):
+        self.end_ns = graph.end_ns
         self._nodes = {
-            name: _NodeState(name, rate, self.end_ns)
-            for name, rate in node_rates(config).items()
+            name: _NodeState(name, n.rate_hz, self.end_ns, frozenset(n.spec.outputs))
+            for name, n in graph.nodes.items()
         }
         self.nodes: tuple[str, ...] = tuple(self._nodes)
-        self.links = build_links(config)
-        for e in edges(config):
+        self.links = graph.links()
+        for e in graph.edges:
             src, dst = self._nodes[e.src_node], self._nodes[e.dst_node]
             src.routes.setdefault(e.src_port, []).append(
                 _Route(e.name, self.links[e.name], dst, e.dst_port)

@@ -3,23 +3,18 @@
 A script is a list of (t_ns, [Delivery]) in increasing time: the node steps at each t_ns with
 that inbox and one Generator for the whole run, `named_rng(seed, node.name)` (the stream a
 node gets from the run seed). Every emit is checked against the node's contract: an output
-port of its kind, carrying that port's message type, encodable by cpsnav.messages.
+port its class declares, carrying that port's message type, encodable by cpsnav.messages.
 """
 
 from collections.abc import Callable, Iterable
 
-from cpsnav.errors import CpsnavError
+from cpsnav.errors import ContractError
 from cpsnav.messages import Message, encode
-from cpsnav.runtime.node import NS_PER_S, Delivery, Emit, Node, step_times
-from cpsnav.runtime.ports import PORT_TYPES
+from cpsnav.node import NS_PER_S, Delivery, Emit, Node, check_emit, spec_of, step_times
 from cpsnav.seeding import named_rng
 
 Script = Iterable[tuple[int, list[Delivery]]]
 Emitted = list[tuple[int, Emit]]
-
-
-class ContractError(CpsnavError, AssertionError):
-    """A node broke the node protocol (step order, ports, message types)."""
 
 
 def delivery(port: str, msg: Message, seq: int = 0) -> Delivery:
@@ -44,6 +39,7 @@ class MockBus:
 
     def __init__(self, node: Node, seed: int = 0):
         self.node = node
+        self.spec = spec_of(type(node))
         self.rng = named_rng(seed, node.name)
         self.emits: Emitted = []
         self._t: int | None = None
@@ -70,15 +66,7 @@ class MockBus:
         return [e.msg for _, e in self.emits if e.port == port]
 
     def _check(self, emit: Emit) -> None:
-        node = self.node
-        if not isinstance(emit, Emit) or emit.port not in node.OUTPUTS:
-            raise ContractError(f"{node.name} emitted {emit!r}; its outputs: {node.OUTPUTS}")
-        if type(emit.msg) is not PORT_TYPES[emit.port]:
-            raise ContractError(
-                f"{node.name}.{emit.port} carries {PORT_TYPES[emit.port].__name__}, "
-                f"got {type(emit.msg).__name__}"
-            )
-        encode(emit.msg)
+        encode(check_emit(self.node.name, self.spec, emit).msg)
 
 
 def check_determinism(

@@ -19,12 +19,11 @@ steps are complete and the content is the in-process bus's, bit for bit.
 from dataclasses import dataclass
 
 from channel.link import Link
-from cpsnav.config import ScenarioConfig
-from cpsnav.graph import build_links, edges, end_ns, node_rates
+from cpsnav.graph import Graph
 from cpsnav.messages import decode
+from cpsnav.node import NS_PER_S, Delivery
 from cpsnav.runtime import wire
 from cpsnav.runtime.lockstep import StepInboxes
-from cpsnav.runtime.node import NS_PER_S, Delivery
 
 
 @dataclass(frozen=True, slots=True)
@@ -36,28 +35,27 @@ class _Route:
 class PeerSchedule:
     """Lockstep bookkeeping of node `node`; `max_batch` limits the steps per `runnable()`."""
 
-    def __init__(self, config: ScenarioConfig, node: str, max_batch: int | None = None):
-        rate = node_rates(config)[node]
-        self.end_ns = end_ns(config)
-        self._inboxes = StepInboxes(rate, self.end_ns)
+    def __init__(self, graph: Graph, node: str, max_batch: int | None = None):
+        self.end_ns = graph.end_ns
+        self._inboxes = StepInboxes(graph.nodes[node].rate_hz, self.end_ns)
         self.times, self.n_steps = self._inboxes.times, self._inboxes.n_steps
         self.next = 0
         self.max_batch = max_batch
-        graph = edges(config)
-        self.edge_names = [e.name for e in graph]
-        self.inputs = {i: e.dst_port for i, e in enumerate(graph) if e.dst_node == node}
-        self.progress = {e.src_node: 0 for e in graph if e.dst_node == node}
-        self.downstream = sorted({e.dst_node for e in graph if e.src_node == node})
-        sinks = {e.dst_node for e in graph} - {e.src_node for e in graph}
+        edges = graph.edges
+        self.edge_names = [e.name for e in edges]
+        self.inputs = {e.index: e.dst_port for e in edges if e.dst_node == node}
+        self.progress = {e.src_node: 0 for e in edges if e.dst_node == node}
+        self.downstream = sorted({e.dst_node for e in edges if e.src_node == node})
+        sinks = {e.dst_node for e in edges} - {e.src_node for e in edges}
         # A node no other node waits on (a sink: the monitor) needs no batch at once: it
         # reads its upstream nodes' bulk stream (the recorder's), the others their batches.
         self.stream = "bulk" if node in sinks or not self.downstream else "batch"
         self.publishes_batches = any(d not in sinks for d in self.downstream)
-        links = build_links(config)
+        links = graph.links()
         self.routes: dict[str, list[_Route]] = {}
-        for i, e in enumerate(graph):
+        for e in edges:
             if e.src_node == node:
-                self.routes.setdefault(e.src_port, []).append(_Route(i, links[e.name]))
+                self.routes.setdefault(e.src_port, []).append(_Route(e.index, links[e.name]))
 
     @property
     def finished(self) -> bool:

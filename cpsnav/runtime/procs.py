@@ -1,9 +1,10 @@
 """The agent processes of a Zenoh run: start, readiness, death watch, escalating shutdown.
 
-Each node kind runs as `python -m agents.<kind>` in its own process group (a Ctrl-C at the
-terminal reaches the launcher only, which then stops the agents in order), with its stderr
-in `<out_dir>/logs/<kind>.log`. Readiness and death are seen two ways: the liveliness token
-`<prefix>/alive/<kind>` (a kill -9 shows within milliseconds) and the process's exit status.
+Each node runs the command the launcher gives for it (`python -m agents.node --name NAME
+...`) in its own process group (a Ctrl-C at the terminal reaches the launcher only, which
+then stops the agents in order), single-threaded (SINGLE_THREADED), with its stderr in
+`<out_dir>/logs/<name>.log`. Readiness and death are seen two ways: the liveliness token
+`<prefix>/alive/<name>` (a kill -9 shows within milliseconds) and the process's exit status.
 Shutdown follows ros2 launch: a stop message, then SIGINT, SIGTERM and SIGKILL, each with a
 timeout.
 """
@@ -11,24 +12,19 @@ timeout.
 import os
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 
-from channel.zenoh_session import TokenWatch
-from cpsnav.errors import CpsnavError
+from cpsnav.errors import AgentFailure
 from cpsnav.runtime import wire
+from cpsnav.zenoh_session import TokenWatch
 
 _TAIL_LINES = 8
-# five agents share the machine's cores: one compute thread each (OpenCV, OpenBLAS, OpenMP
-# pools would only spin against each other)
-_SINGLE_THREADED = {"OPENCV_FOR_THREADS_NUM": "1", "OPENBLAS_NUM_THREADS": "1",
-                    "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-
-
-class AgentFailure(CpsnavError, RuntimeError):
-    """An agent did not come up, or died during the run; the message names it."""
+# the run's processes share the machine's cores: one compute thread each (OpenCV, OpenBLAS,
+# OpenMP, MKL pools would only spin against each other)
+SINGLE_THREADED = {"OPENCV_FOR_THREADS_NUM": "1", "OPENBLAS_NUM_THREADS": "1",
+                   "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
 def describe_exit(returncode: int) -> str:
@@ -42,42 +38,44 @@ def describe_exit(returncode: int) -> str:
 
 
 class AgentProcesses:
-    """The five agents of one run and the liveliness watch over their tokens."""
+    """The agents of one run (a command per node name) and the liveliness watch over their
+    tokens."""
 
-    def __init__(self, kinds: tuple[str, ...], watch: TokenWatch, prefix: str, log_dir: Path):
-        self.kinds = kinds
+    def __init__(self, commands: dict[str, list[str]], watch: TokenWatch, prefix: str,
+                 log_dir: Path):
+        self.commands = commands
+        self.names = tuple(commands)
         self.watch = watch
         self.prefix = prefix
         self.log_dir = log_dir
         self.procs: dict[str, subprocess.Popen] = {}
         self.running = False  # True once all were alive: a lost token is then a death
 
-    def start(self, args: Callable[[str], list[str]]) -> None:
+    def start(self) -> None:
         self.log_dir.mkdir(parents=True, exist_ok=True)
-        for kind in self.kinds:
-            with open(self.log_dir / f"{kind}.log", "wb") as err:
-                self.procs[kind] = subprocess.Popen(
-                    [sys.executable, "-m", f"agents.{kind}", *args(kind)],
-                    stdin=subprocess.DEVNULL, stdout=err, stderr=err, process_group=0,
-                    env={**os.environ, **_SINGLE_THREADED},
+        for name, command in self.commands.items():
+            with open(self.log_dir / f"{name}.log", "wb") as err:
+                self.procs[name] = subprocess.Popen(
+                    command, stdin=subprocess.DEVNULL, stdout=err, stderr=err,
+                    process_group=0, env={**os.environ, **SINGLE_THREADED},
                 )
 
-    def _alive_kinds(self) -> set[str]:
+    def _alive_names(self) -> set[str]:
         return {key.rpartition("/")[2] for key in self.watch.alive}
 
-    def tail(self, kind: str) -> str:
+    def tail(self, name: str) -> str:
         """The last lines of an agent's stderr log."""
         try:
-            lines = (self.log_dir / f"{kind}.log").read_text(errors="replace").splitlines()
+            lines = (self.log_dir / f"{name}.log").read_text(errors="replace").splitlines()
         except OSError:
             return ""
         return "\n".join(lines[-_TAIL_LINES:])
 
-    def _exited(self, kind: str) -> AgentFailure:
-        rc = self.procs[kind].returncode
-        tail = self.tail(kind)
+    def _exited(self, name: str) -> AgentFailure:
+        rc = self.procs[name].returncode
+        tail = self.tail(name)
         more = f"; its last output:\n{tail}" if tail else ""
-        return AgentFailure(f"agent {kind} died ({describe_exit(rc)}){more}")
+        return AgentFailure(f"agent {name} died ({describe_exit(rc)}){more}")
 
     def wait_ready(self, timeout_s: float) -> float:
         """Wait until every agent's token is alive; the seconds it took. Raises AgentFailure
@@ -85,7 +83,7 @@ class AgentProcesses:
         start = time.monotonic()
         while True:
             self.check()
-            missing = [k for k in self.kinds if k not in self._alive_kinds()]
+            missing = [k for k in self.names if k not in self._alive_names()]
             if not missing:
                 self.running = True
                 return time.monotonic() - start
@@ -95,26 +93,26 @@ class AgentProcesses:
                     f"(no liveliness token {wire.alive_key(self.prefix, missing[0])}); "
                     f"logs in {self.log_dir}"
                 )
-            self.watch.wait(0.05, count=len(self.kinds))
+            self.watch.wait(0.05, count=len(self.names))
 
     def check(self) -> None:
         """Raise AgentFailure if an agent exited or (once running) lost its token."""
-        for kind, proc in self.procs.items():
+        for name, proc in self.procs.items():
             if proc.poll() is not None:
-                raise self._exited(kind)
+                raise self._exited(name)
         if not self.running:
             return
-        gone = [k for k in self.kinds if k not in self._alive_kinds()]
+        gone = [k for k in self.names if k not in self._alive_names()]
         if gone:
-            kind = gone[0]
+            name = gone[0]
             try:  # a killed process loses its token first; give its exit a moment
-                self.procs[kind].wait(0.5)
+                self.procs[name].wait(0.5)
             except subprocess.TimeoutExpired:
                 raise AgentFailure(
-                    f"agent {kind} lost its liveliness token (hung or disconnected; "
-                    f"pid {self.procs[kind].pid})"
+                    f"agent {name} lost its liveliness token (hung or disconnected; "
+                    f"pid {self.procs[name].pid})"
                 ) from None
-            raise self._exited(kind)
+            raise self._exited(name)
 
     def shutdown(self, send_stop: Callable[[], None] | None, timeout_s: float = 2.0) -> dict:
         """Stop every agent: stop message, then SIGINT, SIGTERM, SIGKILL. Exit statuses."""
@@ -140,4 +138,4 @@ class AgentProcesses:
                     p.wait(max(0.0, deadline - time.monotonic()))
                 except subprocess.TimeoutExpired:
                     pass
-        return {kind: p.poll() for kind, p in self.procs.items()}
+        return {name: p.poll() for name, p in self.procs.items()}

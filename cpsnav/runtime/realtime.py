@@ -2,7 +2,7 @@
 
 The agents step at t0 + step time on the shared monotonic clock (cpsnav.runtime.agent);
 each emit goes out on `<prefix>/out/<node>/<port>`. The hub relays every edge through its
-Link with channel.shim's machinery (`GraphRelay`, a Shim): t_send is the emit's step time
+Link with a channel.shim.Shim (`graph_relay`): t_send is the emit's step time
 (so seeded loss patterns and scripted windows fall on the same messages as in lockstep), and
 a delivered message is published on `<prefix>/in/<dst>/<port>` at t0 + t_deliver, or at once
 when that has passed. The recorder gets every emit (from the hub's `<prefix>/out/**`
@@ -18,16 +18,13 @@ from typing import Any
 
 import zenoh
 
-from channel.config import ShimConfig
-from channel.records import FateRecord
+from channel.config import ChannelConfig, LinkConfig, ShimConfig
 from channel.shim import Shim
-from cpsnav.config import ScenarioConfig
 from cpsnav.errors import MessageError
-from cpsnav.graph import edges, link_config
+from cpsnav.graph import Graph
 from cpsnav.messages import decode
+from cpsnav.node import NS_PER_S
 from cpsnav.runtime import wire
-from cpsnav.runtime.node import NS_PER_S
-from cpsnav.runtime.ports import NODE_PORTS
 from cpsnav.runtime.stats import summarize_ns
 
 START_MARGIN_S = 0.3  # every agent has `start` before step 0
@@ -36,47 +33,41 @@ REPORT_TIMEOUT_S = 3.0
 _POLL_S = 0.05
 
 
-class GraphRelay(Shim):
+def _emit_time(sample: zenoh.Sample, now: float) -> float:
+    """t_send of a relayed emit: its step time (s), from its envelope."""
+    head = wire.unpack(None if sample.attachment is None else sample.attachment.to_bytes())
+    if not isinstance(head, wire.EmitHeader):
+        raise MessageError(f"expected an emit, got {type(head).__name__}")
+    return head.t_ns / NS_PER_S
+
+
+def graph_relay(graph: Graph, session: zenoh.Session, prefix: str, t0_ns: int,
+                fates: queue.SimpleQueue) -> Shim:
     """The channel of a realtime run: every edge from its sender's out key to its receiver's
-    in key through its Link, decided at the emit's step time on the run's clock."""
-
-    def __init__(self, config: ScenarioConfig, session: zenoh.Session, prefix: str,
-                 t0_ns: int, fates: queue.SimpleQueue):
-        links = [
-            link_config(e).model_copy(update={
-                "source": wire.out_key(prefix, e.src_node, e.src_port),
-                "destination": wire.in_key(prefix, e.dst_node, e.dst_port),
-            })
-            for e in edges(config)
-        ]
-        shim_config = ShimConfig(seed=config.run.seed, prefix=prefix, name="relay", links=links)
-        super().__init__(shim_config, session)
-        self._t0 = t0_ns / NS_PER_S  # the shim's clock: seconds since the run's t0
-        self._fates = fates
-
-    def send_time(self, sample: zenoh.Sample, now: float) -> float:
-        head = wire.unpack(None if sample.attachment is None else sample.attachment.to_bytes())
-        if not isinstance(head, wire.EmitHeader):
-            raise MessageError(f"expected an emit, got {type(head).__name__}")
-        return head.t_ns / NS_PER_S
-
-    def _account(self, route, record: FateRecord) -> None:
-        super()._account(route, record)
-        self._fates.put((route.config.name, record))
+    in key through its Link, decided at the emit's step time on the run's clock (seconds
+    since t0_ns, monotonic); fates to `fates`."""
+    links = [
+        LinkConfig(**(e.channel or ChannelConfig()).model_dump(), name=e.name,
+                   source=wire.out_key(prefix, e.src_node, e.src_port),
+                   destination=wire.in_key(prefix, e.dst_node, e.dst_port))
+        for e in graph.edges
+    ]
+    shim_config = ShimConfig(seed=graph.seed, prefix=prefix, name="relay", links=links)
+    return Shim(shim_config, session, on_fate=lambda link, record: fates.put((link, record)),
+                send_time=_emit_time, t0=t0_ns / NS_PER_S)
 
 
-def run_realtime(config: ScenarioConfig, session: zenoh.Session, prefix: str, recorder,
+def run_realtime(graph: Graph, session: zenoh.Session, prefix: str, recorder,
                  inbox, pubs, agents, line, timing: dict) -> None:
     """Start the agents' clocks, relay and record until the end, collect their reports."""
-    end_s = config.run.duration_s
+    end_s = graph.end_ns / NS_PER_S
     fates: queue.SimpleQueue = queue.SimpleQueue()
     t0 = time.monotonic_ns() + round(START_MARGIN_S * NS_PER_S)
-    relay = GraphRelay(config, session, prefix, t0, fates)
+    relay = graph_relay(graph, session, prefix, t0, fates)
     relay.start()
     recording = _Recording(recorder, fates)
     try:
-        for node in NODE_PORTS:
-            pubs.put(node, "start", b"", wire.StartHeader(t0).pack())
+        pubs.start_all(t0)
         line.start = t0 / NS_PER_S
         deadline = t0 + round((end_s + GRACE_S) * NS_PER_S)
         while time.monotonic_ns() < deadline:
@@ -93,14 +84,14 @@ def run_realtime(config: ScenarioConfig, session: zenoh.Session, prefix: str, re
     agents.running = False  # stopping: tokens go away now
     pubs.stop_all()
     wait_until = time.monotonic() + REPORT_TIMEOUT_S
-    while len(recording.reports) < len(NODE_PORTS) and time.monotonic() < wait_until:
+    while len(recording.reports) < len(graph.nodes) and time.monotonic() < wait_until:
         recording.take(inbox.get(_POLL_S))
     recording.fates()
-    timing.update(_figures(config, recording.reports))
+    timing.update(_figures(graph, recording.reports))
     relayed = relay.summary()
     timing["relay"] = {"malformed": relayed["malformed"] + recording.malformed,
                        "abandoned": relayed["abandoned"]}
-    missing = sorted(set(NODE_PORTS) - set(recording.reports))
+    missing = sorted(set(graph.nodes) - set(recording.reports))
     if missing:
         timing["reports_missing"] = missing
 
@@ -140,10 +131,10 @@ class _Recording:
             self.recorder.on_fate(edge, record)
 
 
-def _figures(config: ScenarioConfig, reports: dict[str, dict]) -> dict[str, Any]:
+def _figures(graph: Graph, reports: dict[str, dict]) -> dict[str, Any]:
     """Per-link latency and per-node step timing from the agents' reports."""
     latency = {}
-    for e in edges(config):
+    for e in graph.edges:
         samples = reports.get(e.dst_node, {}).get("latency_ns", {}).get(e.dst_port, [])
         latency[e.name] = summarize_ns(samples)
     steps = {}
@@ -156,4 +147,12 @@ def _figures(config: ScenarioConfig, reports: dict[str, dict]) -> dict[str, Any]
                        "period_jitter": summarize_ns(jitter), "period_ms": period / 1e6,
                        "malformed_dropped": r.get("malformed", 0)}
     return {"link_latency_ms": latency, "step_timing_ms": steps,
-            "control_period_jitter_ms": steps.get("controller", {}).get("period_jitter")}
+            "control_period_jitter_ms": _controller_jitter(graph, steps)}
+
+
+def _controller_jitter(graph: Graph, steps: dict[str, dict]) -> dict | None:
+    """The period jitter of the (first) node of kind controller."""
+    for name, node in graph.nodes.items():
+        if node.kind == "controller":
+            return steps.get(name, {}).get("period_jitter")
+    return None

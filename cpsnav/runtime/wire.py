@@ -27,16 +27,12 @@ they feed measurements only, never the recorded content.
 import json
 import math
 import struct
-import time
 from dataclasses import dataclass
 from typing import NamedTuple
 
 from cpsnav.errors import MessageError
-from cpsnav.runtime.ports import PORT_TYPES
 
 BATCH, EMIT, STOP, START, REPORT = range(1, 6)
-PORTS: tuple[str, ...] = tuple(PORT_TYPES)  # port ids on the wire: positions here
-PORT_IDS = {port: i for i, port in enumerate(PORTS)}
 
 
 class Item(NamedTuple):
@@ -50,22 +46,35 @@ class Item(NamedTuple):
     length: int
 
 
-_ITEM = struct.Struct("<BqqI")
+_ITEM = struct.Struct("<BqqI")  # port: its position in the batch's port table
 
 
 def _pack_items(items: list[Item]) -> bytes:
-    return b"".join(_ITEM.pack(PORT_IDS[i.port], i.t_ns, i.seq, i.length) for i in items)
+    """The batch's port table (count, then each name's length and bytes), then the items."""
+    ports = list(dict.fromkeys(i.port for i in items))
+    ids = {port: k for k, port in enumerate(ports)}
+    table = bytes([len(ports)]) + b"".join(bytes([len(p)]) + p.encode() for p in ports)
+    return table + b"".join(_ITEM.pack(ids[i.port], i.t_ns, i.seq, i.length) for i in items)
 
 
-def _unpack_items(data: bytes, offset: int, n: int) -> list[Item]:
-    if len(data) < offset + n * _ITEM.size:
+def _unpack_items(data: bytes, offset: int, n: int) -> tuple[list[Item], int]:
+    """The items (and the offset after them) of a batch envelope."""
+    if offset >= len(data):
+        raise MessageError(f"envelope of {len(data)} bytes has no port table")
+    ports, offset = [], offset + 1
+    for _ in range(data[offset - 1]):
+        size = data[offset] if offset < len(data) else 0
+        ports.append(data[offset + 1:offset + 1 + size].decode())
+        offset += 1 + size
+    end = offset + n * _ITEM.size
+    if len(data) < end:
         raise MessageError(f"envelope of {len(data)} bytes for {n} items at offset {offset}")
     items = []
-    for port, t_ns, seq, length in _ITEM.iter_unpack(data[offset:offset + n * _ITEM.size]):
-        if port >= len(PORTS):
+    for port, t_ns, seq, length in _ITEM.iter_unpack(data[offset:end]):
+        if port >= len(ports):
             raise MessageError(f"unknown port id {port}")
-        items.append(Item(PORTS[port], t_ns, seq, length))
-    return items
+        items.append(Item(ports[port], t_ns, seq, length))
+    return items, end
 
 
 def split_payload(payload: bytes, items: list[Item]) -> list[bytes]:
@@ -196,8 +205,8 @@ def unpack(data: bytes | None) -> Header:
         if kind == BATCH:
             _, progress, sent, n_emits, n_fates = BatchHeader._S.unpack_from(data)
             at = BatchHeader._S.size
-            emits = _unpack_items(data, at, n_emits)
-            fates, end = _unpack_fates(data, at + n_emits * _ITEM.size, n_fates)
+            emits, at = _unpack_items(data, at, n_emits)
+            fates, end = _unpack_fates(data, at, n_fates)
             if end != len(data):
                 raise MessageError(f"batch envelope of {len(data)} bytes, items end at {end}")
             return BatchHeader(progress, sent, emits, fates)
@@ -246,12 +255,3 @@ def split_key(key: str) -> tuple[str, str]:
     """(node, leaf) of a key `<prefix>/<in|out|probe>/<node>/<leaf>`."""
     head, _, leaf = key.rpartition("/")
     return head.rpartition("/")[2], leaf
-
-
-def received(sample) -> tuple[str, bytes, bytes, int]:
-    """(key, attachment, payload, arrival monotonic ns) of a Zenoh sample, taken in the
-    subscriber callback (both ends of the bus queue these)."""
-    arrival = time.monotonic_ns()
-    att = sample.attachment
-    return (str(sample.key_expr), b"" if att is None else att.to_bytes(),
-            sample.payload.to_bytes(), arrival)

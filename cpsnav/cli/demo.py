@@ -4,16 +4,15 @@ import argparse
 import json
 from pathlib import Path
 
-from cpsnav.overrides import load_config
+from cpsnav import api
 
-FIG20 = Path(__file__).resolve().parent.parent / "configs" / "paper" / "fig20_burst_loss.yaml"
+FIG20 = Path(__file__).resolve().parents[2] / "configs" / "paper" / "fig20_burst_loss.yaml"
 
 
 def run_demo(out: Path, scenario: Path = FIG20) -> dict:
     """Write every reproduction under `out/paper`, the run under `out/fig20`; return summaries."""
     from cpsnav.paper import fuzzy, sim, wall
     from cpsnav.record.report import write_report
-    from cpsnav.runtime import launch
 
     summary = {}
     for name, module in (("fuzzy", fuzzy), ("wall", wall), ("sim", sim)):
@@ -21,7 +20,7 @@ def run_demo(out: Path, scenario: Path = FIG20) -> dict:
         summary[f"paper_{name}"] = module.run(out / "paper")
     run_dir = out / "fig20"
     print(f"[demo] {scenario.name} over Zenoh, lockstep -> {run_dir}", flush=True)
-    summary["fig20"] = launch.run(load_config(scenario), run_dir)
+    summary["fig20"] = api.run(api.load_scenario(scenario), run_dir, status=True).data
     figures = write_report(run_dir)
     print(f"[demo] report: {len(figures)} figures in {figures[0].parent}", flush=True)
     return summary

@@ -1,7 +1,8 @@
 """The recorder in its own process: the Zenoh launcher's Sink, off the hub's CPU and GIL.
 
-`RecorderProcess(out_dir, config_path, meta)` starts `python -m agents.recorder` and is
-a Sink with the Recorder's `status()`, `flush()` and `finish()`; the process runs the
+`RecorderProcess(command, out_dir, config_path, meta)` starts the recorder process (the
+launcher's `command`: `python -m agents.recorder`, whose body is `main` here) and is a
+Sink with the Recorder's `status()`, `flush()` and `finish()`; the process runs the
 Recorder (cpsnav.record.recorder) on what it receives:
 - Sink calls (realtime: the hub's relay makes them) only queue: a writer thread ships them
   in batches down the process's stdin (pickle protocol 5, payloads as out-of-band buffers,
@@ -31,23 +32,17 @@ from pathlib import Path
 from typing import Any
 
 from channel.records import FateRecord
-from cpsnav.errors import CpsnavError, MessageError
-from cpsnav.graph import edges, end_ns
+from cpsnav.errors import MessageError, RecorderFailure
+from cpsnav.graph import end_ns
 from cpsnav.messages import Message, decode, encode
 from cpsnav.runtime import wire
-from cpsnav.runtime.ports import NODE_PORTS
-from cpsnav.runtime.procs import describe_exit
+from cpsnav.runtime.procs import SINGLE_THREADED, describe_exit
 
 STATUS_EVERY_S = 0.25
 NICE = 5  # the process's niceness increment: recording yields to the simulation
 BATCH = 256  # queued calls per write at most
 _HEAD = struct.Struct("<II")  # pickle length, number of out-of-band buffers
 _FINISH_TIMEOUT_S = 120.0
-_ENV = {"OPENCV_FOR_THREADS_NUM": "1", "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
-
-
-class RecorderFailure(CpsnavError, RuntimeError):
-    """The recorder process died or reported an error."""
 
 
 # --- framing (both ends) --------------------------------------------------------------------
@@ -101,16 +96,17 @@ def read_batch(stream) -> list[tuple] | None:
 class RecorderProcess:
     """A Sink whose Recorder runs in a child process; `finish()` returns its summary."""
 
-    def __init__(self, out_dir: Path, config_path: Path, meta: dict[str, Any]):
+    def __init__(self, command: list[str], out_dir: Path, config_path: Path,
+                 meta: dict[str, Any]):
         self.out_dir = Path(out_dir)
         self._log = self.out_dir / "logs" / "recorder.log"
         self._log.parent.mkdir(parents=True, exist_ok=True)
         with open(self._log, "wb") as err:
             self._proc = subprocess.Popen(
-                [sys.executable, "-m", "agents.recorder", "--out", str(self.out_dir),
-                 "--config", str(config_path), "--meta", json.dumps(meta, default=str)],
+                [*command, "--out", str(self.out_dir), "--config", str(config_path),
+                 "--meta", json.dumps(meta, default=str)],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err, process_group=0,
-                env={**os.environ, **_ENV},
+                env={**os.environ, **SINGLE_THREADED},
             )
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._status: dict[str, Any] = {}
@@ -239,17 +235,16 @@ class _BusFeed:
     def __init__(self, config, recorder, out, connect: str, prefix: str, queue_):
         import zenoh
 
-        from channel.zenoh_session import loopback_config
+        from cpsnav.zenoh_session import loopback_config, subscribe_queue
 
         self.recorder, self.out = recorder, out
-        self.edge_names = [e.name for e in edges(config)]
+        self.edge_names = [e.label for e in config.graph.edges]
         self.end_ns = end_ns(config)
-        self.progress = dict.fromkeys(NODE_PORTS, 0)
+        self.progress = dict.fromkeys(config.graph.nodes, 0)
         self.reported = False
         self.session = zenoh.open(loopback_config(connect=[connect]))
-        self._sub = self.session.declare_subscriber(
-            # copied out at once: a queued sample would pin the sender's shared memory
-            wire.out_key(prefix, "*", "bulk"), lambda s: queue_.put(("sample", wire.received(s))))
+        self._sub = subscribe_queue(self.session, wire.out_key(prefix, "*", "bulk"),
+                                    lambda received: queue_.put(("sample", received)))
         self._token = self.session.liveliness().declare_token(wire.alive_key(prefix, "recorder"))
 
     def take(self, received: tuple[str, bytes, bytes, int]) -> None:
@@ -280,7 +275,7 @@ class _BusFeed:
         return {"status": self.recorder.status(), "progress_ns": min(self.progress.values())}
 
     def close(self) -> None:
-        from channel.zenoh_session import close_quietly
+        from cpsnav.zenoh_session import close_quietly
 
         close_quietly(self.session)
 

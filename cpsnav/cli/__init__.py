@@ -1,4 +1,5 @@
-"""The `cpsnav` command line. Each command group registers its own sub-commands."""
+"""The `cpsnav` command line: one module per command group, each registering its own
+sub-commands. They call the Python API (cpsnav.api), as a script would."""
 
 import argparse
 import os
@@ -8,18 +9,12 @@ from cpsnav.errors import ConfigError, CpsnavError
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from channel import cli as channel_cli
-    from cpsnav import config_cli, demo
-    from cpsnav.paper import cli as paper_cli
-    from cpsnav.record import cli as record_cli
+    from cpsnav.cli import channel, config, demo, paper, report, run
 
-    parser = argparse.ArgumentParser(prog="cpsnav", description=__doc__)
+    parser = argparse.ArgumentParser(prog="cpsnav", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    paper_cli.register(sub)
-    channel_cli.register(sub)
-    demo.register(sub)
-    config_cli.register(sub)
-    record_cli.register(sub)
+    for group in (run, config, report, demo, paper, channel):
+        group.register(sub)
     return parser
 
 
@@ -39,7 +34,3 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into a reader that quit (`head`); results are written
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no error at exit
         return 1
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,6 +1,6 @@
 """Panels in the style of the paper's Fig. 18-20: trajectories, series, velocities.
 
-Used by the run report of a recorded run (cpsnav.record.report).
+Drawn by the run report (cpsnav.record.report).
 """
 
 from collections.abc import Sequence

@@ -1,4 +1,5 @@
-"""Zenoh sessions for loopback peers: config, free ports, open/close, readiness.
+"""The project's one home for Zenoh sessions: loopback peer configs, free ports, open and
+close, liveliness watches, and the subscriber that hands samples to a queue.
 
 Every session built here is a peer with multicast scouting off, listening and connecting on
 127.0.0.1 only. Facts this relies on (DESIGN.md): a session with callback subscribers keeps
@@ -10,14 +11,16 @@ import json
 import logging
 import socket
 import threading
-from collections.abc import Iterator, Sequence
+import time
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 
 import zenoh
 
-from channel.config import check_endpoint
+from cpsnav.endpoints import check_endpoint, endpoint
 
 log = logging.getLogger(__name__)
+Received = tuple[str, bytes, bytes, int]  # key, attachment, payload, arrival monotonic ns
 
 
 def free_port() -> int:
@@ -25,10 +28,6 @@ def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def endpoint(port: int) -> str:
-    return f"tcp/127.0.0.1:{port}"
 
 
 def loopback_config(listen: Sequence[str] = (), connect: Sequence[str] = ()) -> zenoh.Config:
@@ -105,3 +104,31 @@ def wait_for_liveliness(session: zenoh.Session, key: str, timeout_s: float) -> b
         return watch.wait(timeout_s)
     finally:
         watch.close()
+
+
+def received(sample: zenoh.Sample) -> Received:
+    """(key, attachment, payload, arrival monotonic ns) of a sample, copied out of it (a
+    queued sample would pin the sender's shared memory)."""
+    arrival = time.monotonic_ns()
+    att = sample.attachment
+    return (str(sample.key_expr), b"" if att is None else att.to_bytes(),
+            sample.payload.to_bytes(), arrival)
+
+
+def subscribe_queue(session: zenoh.Session, key: str,
+                    put: Callable[[Received], None]) -> zenoh.Subscriber:
+    """A subscriber on `key` that hands every sample, `received` (stamped and copied), to
+    `put` (e.g. a queue's). The callback runs on Zenoh's receiving thread, not a Python
+    thread of its own: one wakeup less per hop; it only stamps, copies and enqueues."""
+    return session.declare_subscriber(
+        key, zenoh.handlers.Callback(lambda s: put(received(s)), indirect=False))
+
+
+def undeclare_quietly(*entities) -> None:
+    """Undeclare subscribers, tokens and watches; a closing session may refuse (closing it
+    cleans up), so failures are logged, never raised."""
+    for entity in entities:
+        try:
+            (entity.undeclare if hasattr(entity, "undeclare") else entity.close)()
+        except Exception as e:  # noqa: BLE001
+            log.debug("undeclare failed: %s", e)

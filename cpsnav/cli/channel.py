@@ -4,21 +4,16 @@ import argparse
 import json
 from pathlib import Path
 
-import yaml
-
 from channel.specs import LossSpec, parse_loss_spec
-from cpsnav.configbase import read_mapping
+from cpsnav.configbase import parse_yaml, read_mapping
 from cpsnav.errors import ConfigError
 
 
 def load_spec(text: str) -> LossSpec:
     """A spec from inline JSON/YAML (starting with "{") or from a YAML/JSON file."""
     if text.lstrip().startswith("{"):
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as e:
-            raise ConfigError(f"inline spec: not valid JSON/YAML: {e}") from e
         source = "inline spec"
+        data = parse_yaml(text, source)
     else:
         data, source = read_mapping(text), text
     if not isinstance(data, dict):

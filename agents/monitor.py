@@ -1,9 +1,0 @@
-"""The monitor agent process: `python -m agents.monitor --connect ENDPOINT --prefix PREFIX
---config FILE --mode lockstep|realtime` (see cpsnav.runtime.agent)."""
-
-import sys
-
-from cpsnav.runtime.agent import main
-
-if __name__ == "__main__":
-    sys.exit(main("monitor"))

@@ -1,0 +1,55 @@
+"""The Python API: load a scenario, run it, get its summary. The CLI uses these functions.
+
+    import cpsnav
+    config = cpsnav.load_scenario("configs/paper/fig20_burst_loss.yaml",
+                                  sets=["graph.edges[controller.cmd->plant.cmd].channel.loss="
+                                        "[{kind: bernoulli, p: 0.2}]"])
+    summary = cpsnav.run(config, transport="inproc", seed=3)
+    print(summary.collided, summary.min_clearance_m, summary.links)
+"""
+
+import os
+from pathlib import Path
+from typing import Any, Literal
+
+from cpsnav.config import ScenarioConfig, validate_scenario
+from cpsnav.nodes import resolve_graph
+from cpsnav.overrides import load_config, parse_assignment
+from cpsnav.record.run_summary import Summary
+
+RUNS_DIR = Path("out/runs")
+
+
+def load_scenario(path: str | os.PathLike, sets: list[str] = (),
+                  run: dict[str, Any] | None = None) -> ScenarioConfig:
+    """Read a scenario file, apply `sets` ("key=value", as `--set`; edges by index or name)
+    and then the `run` fields given (e.g. {"seed": 3}), validate it and its graph (every node
+    kind, port and message type). ConfigError naming the file, field path and value."""
+    assignments = [parse_assignment(s) for s in sets]
+    assignments += [(f"run.{k}", v) for k, v in (run or {}).items() if v is not None]
+    config = load_config(path, assignments)
+    resolve_graph(config, str(path))
+    return config
+
+
+def default_out(config: ScenarioConfig) -> Path:
+    """Where a run goes when no folder is given: out/runs/<name>-seed<seed>."""
+    return RUNS_DIR / f"{config.name}-seed{config.run.seed}"
+
+
+def run(config: ScenarioConfig, out: str | os.PathLike | None = None, *,
+        seed: int | None = None, transport: Literal["zenoh", "inproc"] | None = None,
+        mode: Literal["lockstep", "realtime"] | None = None, duration: float | None = None,
+        status: bool = False) -> Summary:
+    """Run `config` (with the run fields given replaced) into `out` (default_out if None);
+    the run's Summary. `status`: draw the live status line on stderr."""
+    from cpsnav import launch
+
+    fields = {"seed": seed, "transport": transport, "mode": mode, "duration_s": duration}
+    changes = {k: v for k, v in fields.items() if v is not None}
+    if changes:
+        data = config.model_dump(by_alias=True)
+        data["run"] = {**data["run"], **changes}
+        config = validate_scenario("<cpsnav.run arguments>", data)
+    out_dir = Path(out) if out is not None else default_out(config)
+    return Summary.from_dict(launch.run(config, out_dir, status=status))

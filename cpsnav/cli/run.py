@@ -1,0 +1,64 @@
+"""`cpsnav run CONFIG`: run a scenario as a process graph and record it (cpsnav.api.run).
+
+Everything is validated before anything starts: a config error exits with status 2 and
+names the file, the field path and the value; a run that does not complete exits 1.
+"""
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from cpsnav import api
+from cpsnav.cli.config import add_set
+
+# `cpsnav run` flag -> the run field it sets (applied after every --set)
+RUN_FLAGS = {"seed": "seed", "mode": "mode", "transport": "transport",
+             "duration": "duration_s"}
+
+
+def _fmt(value: Any, spec: str = "") -> str:
+    return "?" if value is None else format(value, spec)
+
+
+def format_summary(summary: dict, out_dir: Path) -> str:
+    """The few lines `cpsnav run` prints at the end (missing fields show as `?`)."""
+    mon = summary.get("monitor") or {}
+    lines = [
+        f"status {summary.get('status')}"
+        + (f" ({summary['error']})" if summary.get("error") else "")
+        + f", collided {summary.get('collided')}"
+        + f", min clearance {_fmt(summary.get('min_clearance_m'), '.3f')} m"
+        + f", real-time factor {_fmt(summary.get('real_time_factor'), '.2f')}",
+        f"monitor: {_fmt(mon.get('holds'))} holds, violations (56) "
+        f"{_fmt(mon.get('violations_56'))}, (57) {_fmt(mon.get('violations_57'))}",
+    ]
+    for name, link in (summary.get("links") or {}).items():
+        lines.append(
+            f"  {name}: {_fmt(link.get('dropped'))} of {_fmt(link.get('sent'))} lost"
+            f" (rate {_fmt(link.get('loss_rate'), '.3f')}, max burst {_fmt(link.get('max_burst'))}"
+            f", late {_fmt(link.get('late'))})"
+        )
+    lines.append(f"content_hash {summary.get('content_hash')}")
+    lines.append(f"out {out_dir}")
+    return "\n".join(lines)
+
+
+def _run(args: argparse.Namespace) -> int:
+    flags = {field: getattr(args, flag) for flag, field in RUN_FLAGS.items()}
+    config = api.load_scenario(args.config, args.set or (), run=flags)
+    out_dir = Path(args.out) if args.out else api.default_out(config)
+    summary = api.run(config, out_dir, status=True)
+    print(format_summary(summary.data, out_dir))
+    return 0 if summary.completed else 1
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="run a scenario as a process graph and record it")
+    p.add_argument("config", help="scenario YAML file, e.g. configs/paper/fig20_burst_loss.yaml")
+    p.add_argument("--seed", type=int, help="override run.seed")
+    p.add_argument("--mode", choices=["lockstep", "realtime"], help="override run.mode")
+    p.add_argument("--transport", choices=["zenoh", "inproc"], help="override run.transport")
+    p.add_argument("--duration", type=float, metavar="S", help="override run.duration_s")
+    p.add_argument("--out", help="output folder (default: out/runs/<name>-seed<seed>)")
+    add_set(p)
+    p.set_defaults(handler=_run)

@@ -1,0 +1,169 @@
+"""The launcher behind `cpsnav run` and `cpsnav.run`: one config in, run.mcap and
+summary.json out.
+
+`run(config, out_dir, status=True) -> summary` resolves the scenario's graph (every node
+kind, built-in or user) and dispatches on config.run.transport and config.run.mode.
+inproc: every node and the recorder in this process (cpsnav.runtime.inproc). zenoh: the
+resolved config goes to `<out_dir>/config.json`, the recorder runs in its own process
+(`python -m agents.recorder`), and every node in one of its own (`python -m agents.node
+--name NAME`) under the run's own key prefix `cpsnav/<run id>`, so runs at once never hear
+each other (cpsnav.runtime.zenoh_run). An agent that dies, Ctrl-C (SIGINT) or SIGTERM end
+the run with status "aborted" and an error naming the cause; what was recorded is kept. A
+live status line (~4 Hz, `\\r`) on stderr shows sim time, real-time factor, losses and the
+monitor's state.
+
+Measurements in the summary (wall clock, never hashed): zenoh runs add startup_s and
+recorder_cpu_s; zenoh lockstep bus_hop_ms and bus_hop_ms_by_link (one-way latency of each
+batch to each downstream agent), agent_busy_s and, with `probe`, raw_hop_ms(_by_link) and
+raw_hop_malformed_dropped; zenoh realtime link_latency_ms, step_timing_ms and
+control_period_jitter_ms.
+"""
+
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from cpsnav.atomic import write_bytes_atomic
+from cpsnav.config import ScenarioConfig
+from cpsnav.errors import Interrupted
+from cpsnav.graph import Graph
+from cpsnav.nodes import node_factory
+from cpsnav.record import Recorder
+from cpsnav.record.recorder_process import RecorderProcess
+from cpsnav.runtime import signals
+
+STATUS_EVERY_S = 0.25
+LOG_EVERY_S = 2.0  # s, between plain status lines when stderr is not a terminal
+RECORDER_COMMAND = [sys.executable, "-m", "agents.recorder"]
+
+
+class StatusLine:
+    """The live status line on stderr, redrawn at most every STATUS_EVERY_S on a terminal;
+    elsewhere (a log file, CI) one plain line every LOG_EVERY_S."""
+
+    def __init__(self, recorder, end_s: float, enabled: bool, stream=sys.stderr):
+        self.recorder, self.end_s, self.enabled, self.stream = recorder, end_s, enabled, stream
+        self._tty = bool(getattr(stream, "isatty", lambda: False)())
+        self._every = STATUS_EVERY_S if self._tty else LOG_EVERY_S
+        self.start = time.monotonic()
+        self.stopped: float | None = None  # when the run phase ended
+        self._last = 0.0
+        self._shown = False
+
+    def restart(self) -> None:
+        self.start = time.monotonic()
+
+    def stop(self) -> None:
+        """The run phase is over: the RTF shown no longer counts the shutdown."""
+        if self.stopped is None:
+            self.stopped = time.monotonic()
+
+    def text(self) -> str:
+        s = self.recorder.status()
+        wall = (self.stopped or time.monotonic()) - self.start
+        sim = s.get("sim_time_s", 0.0)
+        rtf = f"{sim / wall:5.1f}x" if wall > 0 else "  -  "
+        v56, v57 = s.get("violations_56", 0), s.get("violations_57", 0)
+        monitor = f"checks {s.get('checks', 0)}, violations (56) {v56} (57) {v57}"
+        if s.get("last_violation_s") is not None:
+            monitor += f", VIOLATION at {s['last_violation_s']:.2f} s"
+        hit = "  COLLIDED" if s.get("collided") else ""
+        return (f"t {sim:6.2f}/{self.end_s:g} s  RTF {rtf}  losses {s.get('losses', 0)}  "
+                f"monitor: {monitor}{hit}")
+
+    def update(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if not self.enabled or (not force and now - self._last < self._every):
+            return
+        self._last = now
+        self._write("\r" + self.text() + "\033[K" if self._tty else self.text() + "\n")
+        self._shown = True
+
+    def close(self) -> None:
+        if self._shown:
+            self.update(force=True)
+            if self._tty:
+                self._write("\n")
+
+    def _write(self, text: str) -> None:
+        if not self.enabled:
+            return
+        try:
+            self.stream.write(text)
+            self.stream.flush()
+        except OSError:  # e.g. stderr piped into `head`: the run goes on without the line
+            self.enabled = False
+
+
+def run(config: ScenarioConfig, out_dir: Path, status: bool = True,
+        probe: bool = False) -> dict[str, Any]:
+    """Run the scenario; write run.mcap and summary.json into out_dir; return the summary.
+    `probe` (Zenoh, lockstep): the agents send a raw Zenoh probe before each batch, and the
+    summary gives their one-way latency beside the bus hops' (benchmarks/graph_speed.py)."""
+    graph, factory = node_factory(config)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    run_id = os.urandom(6).hex()
+    meta = {"transport": config.run.transport, "mode": config.run.mode, "run_id": run_id}
+    config_path = out_dir / "config.json"
+    if config.run.transport == "inproc":
+        recorder = Recorder(out_dir, config, meta)
+    else:
+        write_bytes_atomic(config_path, config.model_dump_json(by_alias=True, indent=2).encode())
+        recorder = RecorderProcess(RECORDER_COMMAND, out_dir, config_path, meta)
+    line = StatusLine(recorder, config.run.duration_s, status)
+    timing: dict[str, Any] = {"mode": config.run.mode, "transport": config.run.transport,
+                              "run_id": run_id}
+    outcome = ("aborted", "did not start")
+    previous = signals.install()
+    try:
+        if config.run.transport == "inproc":
+            outcome = _run_inproc(graph, factory, config.run.mode, recorder, line, timing)
+        else:
+            from cpsnav.runtime.zenoh_run import run_zenoh
+
+            commands = _agent_commands(graph, f"cpsnav/{run_id}", config_path,
+                                       config.run.mode, probe)
+            outcome = run_zenoh(graph, config.run.mode, f"cpsnav/{run_id}", recorder,
+                                commands, out_dir / "logs", line, timing)
+    finally:
+        signals.hold()  # finish writing whatever happens now
+        try:
+            line.close()
+            timing.setdefault("sim_time_s", recorder.status().get("sim_time_s", 0.0))
+            timing.setdefault("wall_time_s", time.monotonic() - line.start)
+            summary = recorder.finish(outcome[0], outcome[1], timing)
+        finally:
+            signals.restore(previous)
+    return summary
+
+
+def _run_inproc(graph: Graph, factory, mode: str, recorder, line: StatusLine,
+                timing: dict) -> tuple[str, str | None]:
+    from cpsnav.runtime.inproc import run_inproc
+
+    try:
+        result = run_inproc(graph, factory, recorder, on_progress=lambda _t: line.update(),
+                            realtime=mode == "realtime")
+    except Interrupted as e:
+        return "aborted", str(e)
+    finally:
+        line.stop()
+    timing["sim_time_s"] = result.sim_time_s
+    timing["wall_time_s"] = result.wall_time_s
+    if result.traceback:
+        sys.stderr.write(result.traceback)
+    return result.status, result.error
+
+
+def _agent_commands(graph: Graph, prefix: str, config_path: Path, mode: str, probe: bool):
+    """The command of every node's process, given the launcher's endpoint."""
+    def commands(ep: str) -> dict[str, list[str]]:
+        return {name: [sys.executable, "-m", "agents.node", "--name", name, "--connect", ep,
+                       "--prefix", prefix, "--config", str(config_path), "--mode", mode,
+                       *(["--probe"] if probe else [])]
+                for name in graph.nodes}
+
+    return commands

@@ -1,0 +1,70 @@
+"""A typed view of summary.json: what a person asks first about a run, as attributes.
+
+`Summary.from_dict(d)` or `Summary.read(run_dir)`; every field of the file stays reachable
+as `summary["key"]` (and in `data`), including the measurements the typed fields leave out.
+`monitor` and `tracking` stay mappings: their fields are the monitor's (cpsnav.record.summary).
+"""
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from cpsnav.errors import RecordingError
+from cpsnav.record.recorder import SUMMARY_NAME
+
+
+@dataclass(frozen=True)
+class LinkStats:
+    """One edge's counters: messages sent, delivered, dropped, late; the channel's realized
+    loss rate and longest burst."""
+
+    sent: int
+    delivered: int
+    dropped: int
+    late: int
+    loss_rate: float | None
+    max_burst: int
+
+
+@dataclass(frozen=True)
+class Summary:
+    status: str
+    error: str | None
+    seed: int
+    mode: str
+    transport: str
+    sim_time_s: float
+    wall_time_s: float
+    real_time_factor: float | None
+    collided: bool
+    min_clearance_m: float | None
+    distance_travelled_m: float
+    links: dict[str, LinkStats]
+    monitor: dict[str, Any]
+    tracking: dict[str, float | None]
+    content_hash: str
+    data: dict[str, Any]
+
+    @property
+    def completed(self) -> bool:
+        return self.status == "completed"
+
+    def __getitem__(self, key: str) -> Any:
+        return self.data[key]
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "Summary":
+        links = {name: LinkStats(**{f: link[f] for f in LinkStats.__dataclass_fields__})
+                 for name, link in data["links"].items()}
+        fields = {f: data[f] for f in cls.__dataclass_fields__ if f not in ("links", "data")}
+        return cls(**fields, links=links, data=data)
+
+    @classmethod
+    def read(cls, run_dir: str | Path) -> "Summary":
+        """The summary.json in `run_dir`; RecordingError if there is none or it is not one."""
+        path = Path(run_dir) / SUMMARY_NAME
+        try:
+            return cls.from_dict(json.loads(path.read_text()))
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            raise RecordingError(f"{path}: not a readable summary ({e})") from e

@@ -1,0 +1,216 @@
+"""A run over Zenoh, from the launcher's side: its session, the agents, and following the run.
+
+`run_zenoh(graph, mode, prefix, sink, agent_commands, log_dir, line, timing)` opens a peer
+session listening on 127.0.0.1 at a free port (multicast scouting off), declares the hub's
+report inbox, its start and stop publishers and its liveliness token `<prefix>/alive/hub`,
+starts one process per node (the command `agent_commands(endpoint)` gives for it), waits
+until every agent is alive, runs, and shuts the agents down (stop, SIGINT, SIGTERM,
+SIGKILL). Lockstep: the agents schedule themselves (cpsnav.runtime.peer) and send their
+batches straight to their downstream nodes and to the recorder process, which follows every
+node's progress; the hub sends `start`, waits until the recorder says every node has run
+its last step (a stall: no progress for STALL_S) and collects the agents' reports on
+`<prefix>/out/*/report`. It is on no node's critical path. Realtime: cpsnav.runtime.realtime.
+An agent or recorder that dies, Ctrl-C or SIGTERM end the run "aborted" with the cause.
+"""
+
+import queue
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import zenoh
+
+from cpsnav.endpoints import endpoint
+from cpsnav.errors import AgentFailure, BusError, Interrupted, MessageError, RecorderFailure
+from cpsnav.graph import Graph
+from cpsnav.node import NS_PER_S
+from cpsnav.runtime import signals, wire
+from cpsnav.runtime.procs import AgentProcesses
+from cpsnav.runtime.stats import summarize_ns
+from cpsnav.zenoh_session import (
+    Received,
+    TokenWatch,
+    close_quietly,
+    free_port,
+    loopback_config,
+    subscribe_queue,
+    undeclare_quietly,
+)
+
+_POLL_S = 0.05
+STALL_S = 60.0  # no batch from any agent this long: the run is stuck
+READY_TIMEOUT_S = 60.0
+REPORT_TIMEOUT_S = 10.0  # for the agents' reports after the last batch
+
+
+class Inbox:
+    """The hub's one subscriber on `key` (under `<prefix>/out/`): samples queued for the
+    caller's thread."""
+
+    def __init__(self, session: zenoh.Session, prefix: str, key: str = "**"):
+        self.queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._sub = subscribe_queue(session, f"{prefix}/out/{key}", self.queue.put)
+
+    def get(self, timeout: float) -> Received | None:
+        """(key, attachment, payload, arrival monotonic ns), or None after `timeout`."""
+        try:
+            return self.queue.get(timeout=timeout)
+        except queue.Empty:
+            return None
+
+    def close(self) -> None:
+        undeclare_quietly(self._sub)
+
+
+class InboxPublishers:
+    """The hub's publishers on every node's control keys: start, stop."""
+
+    def __init__(self, session: zenoh.Session, prefix: str, names: tuple[str, ...]):
+        block = zenoh.CongestionControl.BLOCK
+        self.names = names
+        self.pubs = {
+            (node, leaf): session.declare_publisher(
+                wire.in_key(prefix, node, leaf), congestion_control=block
+            )
+            for node in names
+            for leaf in ("start", "stop")
+        }
+
+    def put(self, node: str, leaf: str, payload: bytes, header: bytes) -> None:
+        self.pubs[(node, leaf)].put(payload, attachment=header)
+
+    def start_all(self, t0_ns: int) -> None:
+        for node in self.names:
+            self.put(node, "start", b"", wire.StartHeader(t0_ns).pack())
+
+    def stop_all(self) -> None:
+        for node in self.names:
+            self.put(node, "stop", b"", wire.StopHeader().pack())
+
+
+class LockstepWatch:
+    """Follows the run until every node has run its last step; `run(check)` raises what
+    `check` raises, and BusError when no node made progress for STALL_S."""
+
+    def __init__(self, graph: Graph, recorder, reports: Inbox, pubs: InboxPublishers):
+        self.end_ns = graph.end_ns
+        self.names = tuple(graph.nodes)
+        self.recorder = recorder
+        self.inbox = reports
+        self.pubs = pubs
+        self.reports: dict[str, dict] = {}
+
+    @property
+    def sim_time_ns(self) -> int:
+        """Every node has run every step before this time."""
+        return min(self.end_ns, self.recorder.progress_ns)
+
+    def run(self, check: Callable[[], None]) -> None:
+        self.pubs.start_all(0)
+        progress, since = -1, time.monotonic()
+        while not self.recorder.finished.wait(_POLL_S):
+            check()
+            now = time.monotonic()
+            if self.recorder.progress_ns != progress:
+                progress, since = self.recorder.progress_ns, now
+            elif now - since > STALL_S:
+                raise BusError(f"lockstep stalled at sim time {self.sim_time_ns} ns: no "
+                               f"progress for {STALL_S:g} s")
+
+    def collect_reports(self, timeout_s: float) -> None:
+        """Wait for the agents' reports (they follow their last batch)."""
+        deadline = time.monotonic() + timeout_s
+        while len(self.reports) < len(self.names) and time.monotonic() < deadline:
+            item = self.inbox.get(_POLL_S)
+            if item is None:
+                continue
+            key, att, payload, _ = item
+            try:
+                if not isinstance(wire.unpack(att), wire.ReportHeader):
+                    raise MessageError(f"not a report on {key}")
+                self.reports[wire.split_key(key)[0]] = wire.decode_report(payload)
+            except MessageError as e:
+                raise BusError(f"bad sample on {key}: {e}") from e
+
+
+def run_zenoh(graph: Graph, mode: str, prefix: str, recorder,
+              agent_commands: Callable[[str], dict[str, list[str]]], log_dir: Path, line,
+              timing: dict) -> tuple[str, str | None]:
+    """Run `graph` over Zenoh with one agent process per node; (status, error). `recorder`
+    is the recorder process's Sink; `line` the live status line (update, restart, stop);
+    measurements go into `timing` (see cpsnav.launch)."""
+    ep = endpoint(free_port())
+    timing["endpoint"] = ep
+    session = zenoh.open(loopback_config(listen=[ep]))
+    opened: list = []  # what to close, last first
+    agents = pubs = None
+    try:
+        # subscribed before the token says the hub is there
+        inbox = Inbox(session, prefix, "*/report" if mode == "lockstep" else "**")
+        opened.append(inbox)
+        pubs = InboxPublishers(session, prefix, tuple(graph.nodes))
+        opened.append(session.liveliness().declare_token(wire.alive_key(prefix, "hub")))
+        watch = TokenWatch(session, wire.alive_key(prefix, "*"))
+        opened.append(watch)
+        agents = AgentProcesses(agent_commands(ep), watch, prefix, log_dir)
+        if mode == "lockstep":
+            recorder.attach_bus(ep, prefix)
+        agents.start()
+        timing["startup_s"] = agents.wait_ready(READY_TIMEOUT_S)
+        line.restart()
+        if mode == "lockstep":
+            _lockstep(graph, recorder, inbox, pubs, agents, line, timing)
+        else:
+            from cpsnav.runtime.realtime import run_realtime
+
+            run_realtime(graph, session, prefix, recorder, inbox, pubs, agents, line, timing)
+        return "completed", None
+    except (AgentFailure, RecorderFailure, Interrupted) as e:
+        return "aborted", str(e)
+    except Exception as e:  # noqa: BLE001 - a bus error ends the run, reported
+        return "aborted", f"{type(e).__name__}: {e}"
+    finally:
+        signals.hold()
+        line.stop()
+        timing.setdefault("wall_time_s", time.monotonic() - line.start)
+        if agents is not None:
+            timing["agent_exit_status"] = agents.shutdown(
+                None if pubs is None else pubs.stop_all
+            )
+        for entity in reversed(opened):
+            undeclare_quietly(entity)
+        close_quietly(session)
+
+
+def _lockstep(graph: Graph, recorder, inbox, pubs, agents, line, timing: dict) -> None:
+    watch = LockstepWatch(graph, recorder, inbox, pubs)
+
+    def check() -> None:
+        agents.check()
+        recorder.check()
+        line.update()
+
+    start = time.monotonic()
+    try:
+        watch.run(check)
+        recorder.flush()  # the run is over once all of it is on disk
+    finally:
+        line.stop()
+        signals.hold()
+        timing["wall_time_s"] = time.monotonic() - start
+        timing["sim_time_s"] = watch.sim_time_ns / NS_PER_S
+    watch.collect_reports(REPORT_TIMEOUT_S)  # only after a complete run: a dead agent sends none
+    reports = watch.reports
+    for name, field in (("bus_hop", "hop_ns"), ("raw_hop", "probe_ns")):
+        hops = {f"{src}->{node}": h for node, r in reports.items()
+                for src, h in r[field].items()}
+        if hops or name == "bus_hop":  # raw hops only when probing
+            timing[f"{name}_ms"] = summarize_ns([h for h in hops.values() for h in h])
+            timing[f"{name}_ms_by_link"] = {link: summarize_ns(h)
+                                            for link, h in sorted(hops.items())}
+    if "raw_hop_ms" in timing:
+        timing["raw_hop_malformed_dropped"] = sum(r["probes_malformed"] for r in reports.values())
+    timing["agent_busy_s"] = {n: r["busy_ns"] / 1e9 for n, r in sorted(reports.items())}
+    missing = sorted(set(graph.nodes) - set(reports))
+    if missing:
+        timing["reports_missing"] = missing

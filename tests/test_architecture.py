@@ -1,0 +1,250 @@
+"""The architecture of issue 9: every scenario keeps its content hash, graphs of named nodes,
+edges by name, one validation path, and layers that only look down."""
+
+import ast
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+import cpsnav
+from channel.config import parse_shim_config
+from cpsnav.cli import main
+from cpsnav.config import ScenarioConfig, paper_edges, validate_scenario
+from cpsnav.errors import ConfigError
+from cpsnav.nodes import node_factory, resolve_graph
+from cpsnav.record.read import read_run
+
+ROOT = Path(__file__).resolve().parents[1]
+CMD = "controller.cmd->plant.cmd"
+
+# content_hash of every scenario of configs/ before issue 9 (main at ed2e7d8, in-process,
+# lockstep, as the files give them); the change of layout must not change a single one.
+PINNED = {
+    "fig18_no_loss": "950230f67416899e2fe3658d4afbbf01e13291477619899a334e810472c95b48",
+    "fig19_random_loss": "7a4b7ce9f28f1b77013f974b19bb25094068deee5e6c2c7e8a4a156d07bef225",
+    "fig20_burst_loss": "103d9a6c22d8fd8e901ee431b3ef1307ea3637a22f4a5adde4488f247904c3db",
+    "fig21_comparison": "52ae17e6f897b65940ac784e50b4b9a496e2e3875cd8e1d622b0d9b1c896dcc6",
+    "section7_setpoint": "39d656e135aa151065e15f3a6d31a7267b0867c3a03a136f0d73249f948d9e93",
+    "section7_line": "4d62b76d56317479312d5539245b379bcdac05c75a818e7db820ec01ec9e50fa",
+    "section7_circle": "2654fa6ebfc6e389d0582e1dad0d2aa909bf08c12f9ad5bddc8e7fabcd52b565",
+    "section7_random": "e587e26e2b00ccb09cc499616e33ca3f77a9fa156fa8b686b84a732f0731036b",
+    "two_obstacles": "ebda883a9f9ba83ea39ed2af7817ace015d1940b42f0c4ff6aa41bc5f2976b48",
+}
+
+
+def _scenario_files() -> dict[str, Path]:
+    files = sorted((ROOT / "configs").rglob("*.yaml"))
+    return {p.stem: p for p in files if "examples" not in p.parts}
+
+
+def test_every_scenario_is_pinned():
+    assert set(_scenario_files()) == set(PINNED)
+
+
+@pytest.mark.parametrize("name", sorted(PINNED))
+def test_every_scenario_keeps_its_content_hash(name, tmp_path):
+    config = cpsnav.load_scenario(_scenario_files()[name])
+    summary = cpsnav.run(config, tmp_path, transport="inproc")
+    assert summary.completed, summary.error
+    assert summary.content_hash == PINNED[name]
+
+
+# --- graphs of named nodes ------------------------------------------------------------------
+
+
+def _renamed() -> dict:
+    """The paper's graph with every node renamed: a name is not a kind."""
+    names = {"sensor": "cam", "guidance": "vision", "controller": "smc", "plant": "p3dx",
+             "monitor": "watch"}
+    edges = []
+    for e in paper_edges():
+        (src, sp), (dst, dp) = e.source.split("."), e.target.split(".")
+        edge = {"from": f"{names[src]}.{sp}", "to": f"{names[dst]}.{dp}"}
+        if e.channel is not None:
+            edge["channel"] = e.channel.model_dump()
+        edges.append(edge)
+    return {"graph": {"nodes": {new: {"kind": old} for old, new in names.items()},
+                      "edges": edges}, "run": {"duration_s": 1.0, "transport": "inproc"}}
+
+
+def test_named_nodes_run_under_their_names(tmp_path):
+    config = ScenarioConfig.model_validate(_renamed())
+    summary = cpsnav.run(config, tmp_path)
+    assert summary.completed, summary.error
+    topics = set(read_run(tmp_path / "run.mcap").messages)
+    assert {"/cam/frame", "/vision/desired", "/smc/cmd", "/p3dx/truth"} <= topics
+    assert not {t for t in topics if t.startswith(("/sensor/", "/plant/"))}
+    assert set(summary.links) == {f"{e['from']}->{e['to']}" for e in _renamed()["graph"]["edges"]}
+
+
+@pytest.mark.parametrize("change, path, needle", [
+    (lambda d: d["graph"]["edges"][0].update({"from": "nobody.pose"}), "graph",
+     "no node 'nobody'"),
+    (lambda d: d["graph"]["nodes"].update(hub={"kind": "sensor"}), "graph.nodes",
+     "reserved"),
+    (lambda d: d["graph"]["nodes"]["cam"].update(kind="sensr"), "graph.nodes.cam.kind",
+     "unknown node kind 'sensr'"),
+    (lambda d: d["graph"]["nodes"]["cam"].update(kind="nowhere.module:Cls"),
+     "graph.nodes.cam.kind", "cannot import 'nowhere.module'"),
+    (lambda d: d["graph"]["nodes"]["cam"].update(kind="cpsnav.messages:Pose"),
+     "graph.nodes.cam.kind", "is not a node class"),
+    (lambda d: d["graph"]["nodes"]["cam"].update(params={"x": 1}),
+     "graph.nodes.cam.params", "takes no params"),
+    (lambda d: d["graph"]["edges"][1].update({"to": "vision.depth"}), "graph.edges[1].to",
+     "has no input 'depth'"),
+    (lambda d: d["graph"]["edges"][1].update({"from": "p3dx.odom"}), "graph.edges[1]",
+     "carries Odometry, vision.frame expects DepthFrame"),
+], ids=["unknown-node", "reserved", "unknown-kind", "no-module", "not-a-node", "params",
+        "unknown-port", "types"])
+def test_graph_mistakes_name_the_field(change, path, needle):
+    data = _renamed()
+    change(data)
+    with pytest.raises(ConfigError) as err:
+        resolve_graph(validate_scenario("g.yaml", data), "g.yaml")
+    assert str(err.value).startswith(f"g.yaml: {path}: "), str(err.value)
+    assert needle in str(err.value)
+
+
+def test_a_user_kind_without_a_rate_needs_one_in_the_graph(tmp_path, monkeypatch):
+    (tmp_path / "mykinds.py").write_text(
+        "from cpsnav.messages import Desired\nfrom cpsnav.nodes import PureNode\n\n\n"
+        "class Relay(PureNode):\n    INPUTS = {'desired': Desired}\n"
+        "    OUTPUTS = {'desired': Desired}\n\n"
+        "    def step(self, t_ns, inbox, rng):\n"
+        "        return []\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    data = {"graph": {"nodes": {**{n: {"kind": n} for n in ("sensor", "guidance", "controller",
+                                                             "plant", "monitor")},
+                                "relay": {"kind": "mykinds:Relay"}}}}
+    with pytest.raises(ConfigError, match=r"graph.nodes.relay.rate_hz: kind 'mykinds:Relay' "
+                                          r"declares no RATE_HZ"):
+        resolve_graph(ScenarioConfig.model_validate(data))
+    data["graph"]["nodes"]["relay"]["rate_hz"] = 15.0
+    graph, make = node_factory(ScenarioConfig.model_validate(data))
+    assert graph.nodes["relay"].rate_hz == 15.0 and make("relay").rate_hz == 15.0
+
+
+# --- a user control law -------------------------------------------------------------------
+
+
+def test_controller_law_mistakes_are_config_errors():
+    with pytest.raises(ConfigError, match="s.yaml: controller: Value error, law replaces kind"):
+        validate_scenario("s.yaml", {"controller": {"kind": "kanayama", "law": "a.b:C"}})
+    with pytest.raises(ConfigError, match="params are the user law's"):
+        validate_scenario("s.yaml", {"controller": {"params": {"k": 1}}})
+    config = ScenarioConfig.model_validate({"controller": {"law": "cpsnav.control:Nope"}})
+    with pytest.raises(ConfigError, match=r"s.yaml: graph.nodes.controller: controller.law "
+                                          r"'cpsnav.control:Nope': 'cpsnav.control' has no"):
+        resolve_graph(config, "s.yaml")
+    config = ScenarioConfig.model_validate(
+        {"controller": {"law": "cpsnav.control:SwitchingSMC", "params": {"k1": 5.0}}})
+    with pytest.raises(ConfigError, match="TypeError building it from controller.params"):
+        resolve_graph(config)
+
+
+def test_a_builtin_class_as_a_user_law_gives_the_builtin_content(tmp_path):
+    """controller.law = the switching SMC's own class, built from params: bit for bit the
+    run of kind switching_smc (the law is really what the controller calls)."""
+    base = cpsnav.load_scenario(ROOT / "configs/two_obstacles.yaml")
+    law = cpsnav.load_scenario(ROOT / "configs/two_obstacles.yaml", sets=[
+        "controller.law=cpsnav.control.smc:SwitchingSMC", "controller.params={k1: 5, k2: 2}"])
+    other = cpsnav.load_scenario(ROOT / "configs/two_obstacles.yaml", sets=[
+        "controller.law=cpsnav.control.smc:SwitchingSMC", "controller.params={k1: 4, k2: 2}"])
+    hashes = [cpsnav.run(c, tmp_path / str(i), transport="inproc", duration=3.0).content_hash
+              for i, c in enumerate((base, law, other))]
+    assert hashes[0] == hashes[1] != hashes[2]
+
+
+# --- edges by name ----------------------------------------------------------------------------
+
+
+def test_set_addresses_an_edge_by_name_as_by_index():
+    fig20 = ROOT / "configs/paper/fig20_burst_loss.yaml"
+    loss = "[{kind: bernoulli, p: 0.2}]"
+    by_name = cpsnav.load_scenario(fig20, sets=[f"graph.edges[{CMD}].channel.loss={loss}"])
+    by_index = cpsnav.load_scenario(fig20, sets=[f"graph.edges[4].channel.loss={loss}"])
+    assert by_name == by_index
+    assert by_name.graph.edges[4].channel.loss[0].p == 0.2
+    named = cpsnav.load_scenario(fig20, sets=["graph.edges[4].name=radio",
+                                              "graph.edges[radio].channel.deadline_s=0.05"])
+    assert named.graph.edges[4].channel.deadline_s == 0.05
+    with pytest.raises(ConfigError, match=r"no item \[plant.cmd->controller.cmd\] in "
+                                          r"graph.edges; its items: plant.pose->sensor.pose"):
+        cpsnav.load_scenario(fig20, sets=["graph.edges[plant.cmd->controller.cmd].name=x"])
+
+
+# --- one validation path ----------------------------------------------------------------------
+
+
+def test_the_same_mistake_has_the_same_field_path_everywhere(tmp_path, capsys):
+    bad_loss = {"kind": "bernoulli", "p": 1.5}
+    scenario = tmp_path / "scenario.json"
+    data = ScenarioConfig().model_dump(by_alias=True)
+    data["graph"]["edges"][4]["channel"]["loss"] = [bad_loss]
+    scenario.write_text(json.dumps(data))
+    assert main(["config", "check", str(scenario)]) == 2
+    scenario_err = capsys.readouterr().err
+    with pytest.raises(ConfigError) as shim:
+        parse_shim_config({"links": [{"name": "cmd", "source": "a/b", "destination": "a/c",
+                                      "loss": [bad_loss]}]}, "shim.yaml")
+    assert main(["channel", "check", json.dumps(bad_loss), "--n", "10"]) == 2
+    check_err = capsys.readouterr().err
+    assert f"{scenario}: graph.edges[4].channel.loss[0].p: Input should be less" in scenario_err
+    assert "shim.yaml: links[0].loss[0].p: Input should be less" in str(shim.value)
+    assert "inline spec: p: Input should be less" in check_err
+    assert "bernoulli." not in scenario_err + str(shim.value) + check_err
+
+
+# --- layers -------------------------------------------------------------------------------------
+
+
+def _layer_table() -> dict[str, int]:
+    text = (ROOT / "docs/architecture.md").read_text()
+    table = {name: int(m.group(1))
+             for m in re.finditer(r"^\| (\d) \| (.+?) \|$", text, re.M)
+             for name in m.group(2).split()}
+    assert len(set(table.values())) == 7
+    return table
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for top in ("cpsnav", "channel", "agents", "benchmarks", "examples"):
+        for path in (ROOT / top).rglob("*.py"):
+            parts = list(path.relative_to(ROOT).with_suffix("").parts)
+            out[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    return out
+
+
+def _imports(path: Path, modules: dict[str, Path]):
+    """(line, imported project module) of every import in the file, function level too."""
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names = [f"{node.module}.{a.name}" if f"{node.module}.{a.name}" in modules
+                     else node.module for a in node.names]
+        else:
+            continue
+        yield from ((node.lineno, n) for n in names if n in modules)
+
+
+def test_no_import_runs_from_a_lower_layer_to_a_higher_one():
+    table, modules = _layer_table(), _modules()
+
+    def layer(module: str) -> int | None:
+        parts = module.split(".")
+        return next((table[".".join(parts[:i])] for i in range(len(parts), 0, -1)
+                     if ".".join(parts[:i]) in table), None)
+
+    unplaced = sorted(m for m in modules if layer(m) is None)
+    assert not unplaced, f"modules with no layer in docs/architecture.md: {unplaced}"
+    upward = [f"{m} (layer {layer(m)}) imports {n} (layer {layer(n)}) at line {line}"
+              for m, path in sorted(modules.items()) for line, n in _imports(path, modules)
+              if layer(n) > layer(m)]
+    assert not upward, "\n".join(upward)
+    # the check can fail: the runtime's inproc bus importing the nodes would be caught
+    assert layer("cpsnav.nodes") > layer("cpsnav.node") and layer("cpsnav.runtime.inproc") > 4
+
