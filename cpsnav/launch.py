@@ -128,6 +128,8 @@ def run(config: ScenarioConfig, out_dir: Path, status: bool = True,
                                        config.run.mode, probe)
             outcome = run_zenoh(graph, config.run.mode, f"cpsnav/{run_id}", recorder,
                                 commands, out_dir / "logs", line, timing)
+            if "step_timing_ms" in timing:  # realtime: the controller's period jitter
+                timing["control_period_jitter_ms"] = _controller_jitter(graph, timing)
     finally:
         signals.hold()  # finish writing whatever happens now
         try:
@@ -156,6 +158,12 @@ def _run_inproc(graph: Graph, factory, mode: str, recorder, line: StatusLine,
     if result.traceback:
         sys.stderr.write(result.traceback)
     return result.status, result.error
+
+
+def _controller_jitter(graph: Graph, timing: dict) -> dict | None:
+    """The period jitter of the (first) node of kind controller."""
+    name = next((n for n, node in graph.nodes.items() if node.kind == "controller"), None)
+    return timing["step_timing_ms"].get(name, {}).get("period_jitter")
 
 
 def _agent_commands(graph: Graph, prefix: str, config_path: Path, mode: str, probe: bool):

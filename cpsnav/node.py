@@ -10,8 +10,11 @@ A node class declares, once, in the class itself:
 - `INPUTS` and `OUTPUTS`: port name -> message type (a cpsnav.messages type);
 - `ZERO_INPUTS`: the inputs whose missing data it can replace by zero (a receiver policy
   `zero` / `hold_then_zero` on an edge into any other input is a config error);
-- its rate: `RATE_HZ`, or `default_rate_hz(scenario)` when a scenario section sets it.
-`spec_of(cls)` reads and checks these; the graph and the buses use that NodeSpec.
+- its rate: `RATE_HZ`, or `default_rate_hz(scenario)` when a scenario section sets it;
+- optionally `MAX_STEPS_PER_BATCH`: over Zenoh in lockstep, publish after at most this many
+  steps (None: after every run of steps allowed). The sensor sets 1, so guidance works on
+  frame k while the sensor renders k + 1. Results never depend on it.
+`spec_of(cls)` reads and checks the ports; the graph and the buses use that NodeSpec.
 """
 
 from abc import ABC, abstractmethod
@@ -92,6 +95,7 @@ class Node(ABC):
     OUTPUTS: ClassVar[dict[str, type]] = {}
     ZERO_INPUTS: ClassVar[frozenset[str]] = frozenset()
     RATE_HZ: ClassVar[float | None] = None
+    MAX_STEPS_PER_BATCH: ClassVar[int | None] = None
 
     def __init__(self, name: str, rate_hz: float):
         self.name = name

@@ -248,3 +248,24 @@ def test_no_import_runs_from_a_lower_layer_to_a_higher_one():
     # the check can fail: the runtime's inproc bus importing the nodes would be caught
     assert layer("cpsnav.nodes") > layer("cpsnav.node") and layer("cpsnav.runtime.inproc") > 4
 
+
+
+def test_the_readme_node_runs_as_written(tmp_path, monkeypatch):
+    """The README's own example kind, copied out as it stands, spliced into the graph."""
+    readme = (ROOT / "README.md").read_text()
+    (code,) = [b for b in re.findall(r"```python\n(.*?)```", readme, re.S) if "class Halve" in b]
+    (tmp_path / "readme_kinds.py").write_text(code)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    data = ScenarioConfig().model_dump(by_alias=True)
+    data["graph"]["nodes"]["halve"] = {"kind": "readme_kinds:Halve", "params": {"factor": 0.5}}
+    data["graph"]["edges"][2] = {"from": "guidance.desired", "to": "halve.desired"}
+    data["graph"]["edges"].append({"from": "halve.desired", "to": "controller.desired"})
+    data["run"] = {"duration_s": 1.0, "transport": "inproc"}
+    summary = cpsnav.run(validate_scenario("readme", data), tmp_path / "run")
+    assert summary.completed, summary.error
+    rec = read_run(tmp_path / "run" / "run.mcap").messages
+    guided = [(m["t"], m["v_d"]) for _, m in rec["/guidance/desired"]]
+    halved = [(m["t"], m["v_d"]) for _, m in rec["/halve/desired"]]
+    assert len(halved) > 10 and all(v > 0 for _, v in halved)
+    for t, v in halved:  # half the guidance output of the step before (seen strictly after)
+        assert v == 0.5 * max((g for g in guided if g[0] < t), key=lambda g: g[0])[1]

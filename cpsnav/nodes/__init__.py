@@ -30,15 +30,14 @@ __all__ = ["BUILTIN_KINDS", "NodeContext", "PureNode", "make_node", "node_class"
 
 
 def node_class(kind: str) -> type[Node]:
-    """The class of a built-in kind or of `package.module:Class`; ConfigError otherwise."""
+    """The class of a built-in kind or of `package.module:Class` (its declarations are checked
+    by cpsnav.node.spec_of); ConfigError if there is none."""
     if kind in BUILTIN_KINDS:
         return load_object(BUILTIN_KINDS[kind], "node kind")
     if not is_import_path(kind):
         raise ConfigError(f"unknown node kind {kind!r}; built-in kinds: "
                           f"{', '.join(BUILTIN_KINDS)}, or a user class 'package.module:Class'")
-    cls = load_object(kind, "node kind")
-    spec_of(cls)  # a node class with valid port declarations
-    return cls
+    return load_object(kind, "node kind")
 
 
 def _params(cls: type[Node], kind: str, params: dict, source: str, at: str):

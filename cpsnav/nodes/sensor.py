@@ -19,6 +19,7 @@ from cpsnav.sensing import DepthCamera, NoiseBank
 class SensorNode(PureNode):
     INPUTS = {"pose": Pose}
     OUTPUTS = {"frame": DepthFrame}
+    MAX_STEPS_PER_BATCH = 1  # each frame goes out at once (cpsnav.node)
 
     @classmethod
     def default_rate_hz(cls, scenario) -> float:

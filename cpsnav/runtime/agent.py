@@ -55,9 +55,6 @@ from cpsnav.zenoh_session import (
 log = logging.getLogger("cpsnav.agent")
 _POLL_S = 0.2
 _PEERS_TIMEOUT_S = 60.0
-# Steps per batch, by node kind: the sensor publishes every frame at once, so guidance works
-# on frame k while the sensor renders k + 1 (results never depend on it).
-MAX_BATCH = {"sensor": 1}
 BULK_NS = 100_000_000  # sim time between two bulks of a node (and its last one at the end)
 
 
@@ -314,7 +311,7 @@ def serve(graph: Graph, name: str, node: Node, connect: str, prefix: str, mode: 
     session = zenoh.open(loopback_config(connect=[connect]))
     agent = None
     try:
-        batch = MAX_BATCH.get(graph.nodes[name].kind)
+        batch = type(node).MAX_STEPS_PER_BATCH
         sched = PeerSchedule(graph, name, batch) if mode == "lockstep" else None
         upstream = [] if sched is None else sorted(sched.progress)
         stream = "batch" if sched is None else sched.stream

@@ -9,7 +9,7 @@ when that has passed. The recorder gets every emit (from the hub's `<prefix>/out
 subscriber) and every fate, on this thread. At the end each agent reports what it measured:
 the latency of every delivery (publication by the sender to arrival at the receiver, the
 channel's delay included) and the wall times of its steps; the summary gets per-link latency
-p50/p99 and the controller's period jitter.
+p50/p99 and each node's step timing (period jitter included).
 """
 
 import queue
@@ -146,13 +146,4 @@ def _figures(graph: Graph, reports: dict[str, dict]) -> dict[str, Any]:
         steps[node] = {"steps": r.get("steps"), "lateness": summarize_ns(lateness),
                        "period_jitter": summarize_ns(jitter), "period_ms": period / 1e6,
                        "malformed_dropped": r.get("malformed", 0)}
-    return {"link_latency_ms": latency, "step_timing_ms": steps,
-            "control_period_jitter_ms": _controller_jitter(graph, steps)}
-
-
-def _controller_jitter(graph: Graph, steps: dict[str, dict]) -> dict | None:
-    """The period jitter of the (first) node of kind controller."""
-    for name, node in graph.nodes.items():
-        if node.kind == "controller":
-            return steps.get(name, {}).get("period_jitter")
-    return None
+    return {"link_latency_ms": latency, "step_timing_ms": steps}

@@ -16,7 +16,7 @@ prefix `cpsnav/<run id>`:
 - `<prefix>/in/<node>/start`, `.../stop`: from the hub; realtime deliveries on
   `<prefix>/in/<node>/<port>` (the sender's emit, relayed by the channel). One wildcard
   subscriber per node sees them in the order sent;
-- `<prefix>/alive/<name>`: liveliness tokens (the five nodes and the hub);
+- `<prefix>/alive/<name>`: liveliness tokens (every node, the hub and the recorder);
 - `<prefix>/probe/<node>/batch|bulk`: with `--probe` (lockstep), a raw 8-byte Zenoh sample
   (PROBE, the sender's stamp) sent just before each batch or bulk on the same sessions, so
   the bus hop can be compared with a raw Zenoh hop on the same link at the same moment.
