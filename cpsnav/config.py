@@ -11,7 +11,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from channel.config import ChannelConfig
+from channel.config import ChannelConfig, check_link_name
 from cpsnav.configbase import Strict, read_mapping, validate
 from cpsnav.loader import is_import_path
 
@@ -265,6 +265,11 @@ class EdgeConfig(Strict):
     def _node_dot_port(cls, v: str) -> str:
         return _port_ref(v)
 
+    @field_validator("name")
+    @classmethod
+    def _link_name(cls, v: str | None) -> str | None:
+        return v if v is None else check_link_name(v)
+
     @property
     def label(self) -> str:
         """The edge's link name: `name`, or "<from>-><to>"."""
@@ -329,13 +334,6 @@ class GraphConfig(Strict):
                 raise ValueError(f"two edges are named {edge.label!r}")
             names.add(edge.label)
         return self
-
-    def edge_index(self, label: str) -> int:
-        """The position of the edge whose label is `label`; KeyError if none is."""
-        for i, edge in enumerate(self.edges):
-            if edge.label == label:
-                return i
-        raise KeyError(label)
 
 
 class RecordingConfig(Strict):

@@ -30,6 +30,9 @@ def load_object(path: str, what: str) -> object:
         sys.path.insert(0, cwd)
     try:
         obj = importlib.import_module(module_name)
+    except ModuleNotFoundError as e:
+        raise ConfigError(f"{what} {path!r}: cannot import {module_name!r}: {e} (searched "
+                          f"from the current directory {cwd} and sys.path)") from e
     except Exception as e:  # noqa: BLE001 - any failure of user code at import is reported
         raise ConfigError(f"{what} {path!r}: cannot import {module_name!r}: "
                           f"{type(e).__name__}: {e}") from e
