@@ -9,7 +9,7 @@ Parameters: k0, k1, k2 > 0 (surfaces), q1, q2 > 0 (proportional reaching), p1, p
 (switching reaching), period_s > 0.
 
 Provenance. Only the surfaces and the reaching law come from a source, and that source is the
-one-line summary in /work/shared/paper/NOTES.md, not the paper:
+one-line summary in ../shared/paper/NOTES.md, not the paper:
   s1 = dx/dt + k1 x,  s2 = dy/dt + k2 y + k0 sgn(y) theta,  ds/dt = -Q s - P sgn(s),
 with Q = diag(q1, q2), P = diag(p1, p2). Everything below is ours: the choice of Kanayama's
 error e = R(theta)(p_r - p) = -(x_e, y_e, theta_e), with
