@@ -10,11 +10,13 @@ A node class declares, once, in the class itself:
 - `INPUTS` and `OUTPUTS`: port name -> message type (a cpsnav.messages type);
 - `ZERO_INPUTS`: the inputs whose missing data it can replace by zero (a receiver policy
   `zero` / `hold_then_zero` on an edge into any other input is a config error);
-- its rate: `RATE_HZ`, or `default_rate_hz(scenario)` when a scenario section sets it;
+- its rate: `RATE_HZ`, in Hz, or the dotted path of the scenario field that holds it
+  (the sensor's is "sensor.rate_hz"); a graph node's `rate_hz` overrides it;
 - optionally `MAX_STEPS_PER_BATCH`: over Zenoh in lockstep, publish after at most this many
   steps (None: after every run of steps allowed). The sensor sets 1, so guidance works on
   frame k while the sensor renders k + 1. Results never depend on it.
 `spec_of(cls)` reads and checks the ports; the graph and the buses use that NodeSpec.
+`check(ctx)` (a classmethod) may refuse a context the kind cannot run with, at load time.
 """
 
 from abc import ABC, abstractmethod
@@ -94,7 +96,7 @@ class Node(ABC):
     INPUTS: ClassVar[dict[str, type]] = {}
     OUTPUTS: ClassVar[dict[str, type]] = {}
     ZERO_INPUTS: ClassVar[frozenset[str]] = frozenset()
-    RATE_HZ: ClassVar[float | None] = None
+    RATE_HZ: ClassVar[float | str | None] = None
     MAX_STEPS_PER_BATCH: ClassVar[int | None] = None
 
     def __init__(self, name: str, rate_hz: float):
@@ -102,10 +104,10 @@ class Node(ABC):
         self.rate_hz = rate_hz
         self.period_ns = period_ns(rate_hz)
 
-    @classmethod
-    def default_rate_hz(cls, scenario: Any) -> float | None:
-        """The step rate when the graph gives none (`scenario`: the ScenarioConfig)."""
-        return cls.RATE_HZ
+    @classmethod  # noqa: B027 - an optional hook, not abstract
+    def check(cls, ctx: Any) -> None:
+        """Raise ConfigError if this kind cannot run in `ctx` (its NodeContext); called when
+        the scenario is loaded, before anything starts. By default it always can."""
 
     @abstractmethod
     def step(self, t_ns: int, inbox: list[Delivery], rng: np.random.Generator) -> list[Emit]:
@@ -138,6 +140,20 @@ def spec_of(cls: type) -> NodeSpec:
         raise ConfigError(f"{cls.__qualname__}.ZERO_INPUTS names no input: "
                           f"{sorted(zero - set(inputs))}")
     return NodeSpec(inputs, outputs, zero)
+
+
+def declared_rate_hz(cls: type[Node], scenario: Any) -> float | None:
+    """The rate a node class declares (RATE_HZ: Hz, or a field path into `scenario`, the
+    ScenarioConfig); None if it declares none. ConfigError if the path names no field."""
+    rate = cls.RATE_HZ
+    if not isinstance(rate, str):
+        return rate
+    value = scenario
+    for part in rate.split("."):
+        if not hasattr(value, part):
+            raise ConfigError(f"{cls.__qualname__}.RATE_HZ {rate!r} names no scenario field")
+        value = getattr(value, part)
+    return value
 
 
 def check_emit(name: str, spec: NodeSpec, emit: object) -> Emit:

@@ -78,7 +78,7 @@ def _find_label(items: list, label: str, key: str, here: str) -> int:
     for i, item in enumerate(items):
         if label in item_labels(item):
             return i
-    known = [item_labels(x)[-1] if item_labels(x) else f"[{i}]" for i, x in enumerate(items)]
+    known = [(item_labels(x) or [f"[{i}]"])[-1] for i, x in enumerate(items)]
     raise ConfigError(f"--set {key}: no item [{label}] in {here}; its items: "
                       f"{', '.join(known)}")
 

@@ -124,11 +124,12 @@ def subscribe_queue(session: zenoh.Session, key: str,
         key, zenoh.handlers.Callback(lambda s: put(received(s)), indirect=False))
 
 
-def undeclare_quietly(*entities) -> None:
-    """Undeclare subscribers, tokens and watches; a closing session may refuse (closing it
-    cleans up), so failures are logged, never raised."""
-    for entity in entities:
+def close_all_quietly(*closers: Callable[[], None]) -> None:
+    """Call every closer (a subscriber's or token's `undeclare`, a watch's `close`) in order;
+    a closing session may refuse (closing it cleans up), so failures are logged, never
+    raised."""
+    for close in closers:
         try:
-            (entity.undeclare if hasattr(entity, "undeclare") else entity.close)()
+            close()
         except Exception as e:  # noqa: BLE001
-            log.debug("undeclare failed: %s", e)
+            log.debug("closing %s failed: %s", close, e)

@@ -27,13 +27,10 @@ from cpsnav.nodes import PureNode
 class LowPass(PureNode):
     INPUTS = {"desired": Desired}
     OUTPUTS = {"desired": Desired}
+    RATE_HZ = "guidance.rate_hz"
 
     class Params(Strict):
         time_constant_s: PositiveFloat = 0.3
-
-    @classmethod
-    def default_rate_hz(cls, scenario) -> float:
-        return scenario.guidance.rate_hz
 
     def __init__(self, ctx):
         super().__init__(ctx)

@@ -11,9 +11,7 @@ from typing import Any
 from cpsnav import api
 from cpsnav.cli.config import add_set
 
-# `cpsnav run` flag -> the run field it sets (applied after every --set)
-RUN_FLAGS = {"seed": "seed", "mode": "mode", "transport": "transport",
-             "duration": "duration_s"}
+RUN_FIELDS = ("seed", "mode", "transport", "duration_s")  # flags applied after every --set
 
 
 def _fmt(value: Any, spec: str = "") -> str:
@@ -44,8 +42,8 @@ def format_summary(summary: dict, out_dir: Path) -> str:
 
 
 def _run(args: argparse.Namespace) -> int:
-    flags = {field: getattr(args, flag) for flag, field in RUN_FLAGS.items()}
-    config = api.load_scenario(args.config, args.set or (), run=flags)
+    fields = {field: getattr(args, field) for field in RUN_FIELDS}
+    config = api.load_scenario(args.config, args.set or (), run=fields)
     out_dir = Path(args.out) if args.out else api.default_out(config)
     summary = api.run(config, out_dir, status=True)
     print(format_summary(summary.data, out_dir))
@@ -58,7 +56,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, help="override run.seed")
     p.add_argument("--mode", choices=["lockstep", "realtime"], help="override run.mode")
     p.add_argument("--transport", choices=["zenoh", "inproc"], help="override run.transport")
-    p.add_argument("--duration", type=float, metavar="S", help="override run.duration_s")
+    p.add_argument("--duration", type=float, metavar="S", dest="duration_s",
+                   help="override run.duration_s")
     p.add_argument("--out", help="output folder (default: out/runs/<name>-seed<seed>)")
     add_set(p)
     p.set_defaults(handler=_run)

@@ -4,7 +4,7 @@ scenario resolved against them.
 A kind is a built-in name (BUILTIN_KINDS: one line each, the module is imported only when a
 graph uses it) or `package.module:Class`, a user class implementing cpsnav.node.Node (most
 simply a PureNode subclass). `resolve_graph(config)` checks every node and edge before
-anything starts; `node_factory(config, graph)` builds the nodes a bus asks for.
+anything starts; `node_factory(config)` gives it with a factory of the nodes a bus asks for.
 """
 
 from collections.abc import Callable
@@ -14,7 +14,7 @@ from cpsnav.configbase import validate
 from cpsnav.errors import ConfigError
 from cpsnav.graph import Graph
 from cpsnav.loader import is_import_path, load_object
-from cpsnav.node import Node, NodeSpec, spec_of
+from cpsnav.node import Node, NodeSpec, declared_rate_hz, spec_of
 from cpsnav.nodes.base import NodeContext, PureNode
 
 BUILTIN_KINDS = {
@@ -64,9 +64,9 @@ class _Resolved:
             try:
                 cls = node_class(n.kind)
                 specs[name] = spec_of(cls)
+                rate = n.rate_hz if n.rate_hz is not None else declared_rate_hz(cls, config)
             except ConfigError as e:
                 raise ConfigError(f"{source}: {at}.kind: {e}") from e
-            rate = n.rate_hz if n.rate_hz is not None else cls.default_rate_hz(config)
             if rate is None:
                 raise ConfigError(f"{source}: {at}.rate_hz: kind {n.kind!r} declares no "
                                   f"RATE_HZ; give the node a rate_hz")
@@ -75,12 +75,10 @@ class _Resolved:
         self.graph = Graph.build(config, specs, rates, source)
         self.config = config
         for name, cls in self.classes.items():
-            check = getattr(cls, "check", None)
-            if check is not None:
-                try:
-                    check(self.context(name))
-                except ConfigError as e:
-                    raise ConfigError(f"{source}: graph.nodes.{name}: {e}") from e
+            try:
+                cls.check(self.context(name))
+            except ConfigError as e:
+                raise ConfigError(f"{source}: graph.nodes.{name}: {e}") from e
 
     def context(self, name: str) -> NodeContext:
         return NodeContext(name, self.graph.nodes[name].rate_hz, self.config,

@@ -94,19 +94,13 @@ class PureNode(Node):
     """A Node with input validation (`dropped`), staleness (`stale`) and a step-time guard.
 
     Subclasses take `ctx` (call `super().__init__(ctx)`); a kind with parameters declares
-    them as a pydantic model `Params` and finds them validated in `ctx.params`. `check(ctx)`
-    may raise ConfigError for a context the kind cannot run with; it is called when the
-    scenario is loaded, before anything starts."""
+    them as a pydantic model `Params` and finds them validated in `ctx.params`."""
 
     def __init__(self, ctx: NodeContext):
         super().__init__(ctx.name, ctx.rate_hz)
         self.dropped = 0
         self.stale = 0
         self._t_step: int | None = None
-
-    @classmethod
-    def check(cls, ctx: NodeContext) -> None:
-        """Raise ConfigError if this kind cannot run in `ctx` (default: it always can)."""
 
     def advance(self, t_ns: int) -> int | None:
         """Record step time `t_ns`; return the previous one (None at the first step)."""

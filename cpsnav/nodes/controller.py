@@ -26,11 +26,8 @@ from cpsnav.nodes.base import NodeContext, PureNode
 class ControllerNode(PureNode):
     INPUTS = {"desired": Desired, "odom": Odometry}
     OUTPUTS = {"cmd": Command, "reference": Reference}
+    RATE_HZ = "controller.rate_hz"
     ZERO_INPUTS = frozenset({"desired"})
-
-    @classmethod
-    def default_rate_hz(cls, scenario) -> float:
-        return scenario.controller.rate_hz
 
     @classmethod
     def check(cls, ctx: NodeContext) -> None:

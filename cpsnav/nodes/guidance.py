@@ -22,10 +22,7 @@ from cpsnav.sensing import DepthCamera
 class GuidanceNode(PureNode):
     INPUTS = {"frame": DepthFrame}
     OUTPUTS = {"desired": Desired}
-
-    @classmethod
-    def default_rate_hz(cls, scenario) -> float:
-        return scenario.guidance.rate_hz
+    RATE_HZ = "guidance.rate_hz"
 
     def __init__(self, ctx: NodeContext):
         super().__init__(ctx)

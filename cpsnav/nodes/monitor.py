@@ -49,10 +49,7 @@ class Hold:
 class MonitorNode(PureNode):
     INPUTS = {"truth": Truth, "reference": Reference}
     OUTPUTS = {"signals": MonitorSample}
-
-    @classmethod
-    def default_rate_hz(cls, scenario) -> float:
-        return scenario.robot.plant_rate_hz
+    RATE_HZ = "robot.plant_rate_hz"
 
     def __init__(self, ctx: NodeContext):
         super().__init__(ctx)

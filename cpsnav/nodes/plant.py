@@ -29,11 +29,8 @@ from cpsnav.world import World
 class PlantNode(PureNode):
     INPUTS = {"cmd": Command}
     OUTPUTS = {"pose": Pose, "odom": Odometry, "truth": Truth, "event": Collision}
+    RATE_HZ = "robot.plant_rate_hz"
     ZERO_INPUTS = frozenset({"cmd"})
-
-    @classmethod
-    def default_rate_hz(cls, scenario) -> float:
-        return scenario.robot.plant_rate_hz
 
     def __init__(self, ctx: NodeContext):
         super().__init__(ctx)

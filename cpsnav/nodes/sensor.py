@@ -19,11 +19,8 @@ from cpsnav.sensing import DepthCamera, NoiseBank
 class SensorNode(PureNode):
     INPUTS = {"pose": Pose}
     OUTPUTS = {"frame": DepthFrame}
+    RATE_HZ = "sensor.rate_hz"
     MAX_STEPS_PER_BATCH = 1  # each frame goes out at once (cpsnav.node)
-
-    @classmethod
-    def default_rate_hz(cls, scenario) -> float:
-        return scenario.sensor.rate_hz
 
     def __init__(self, ctx: NodeContext):
         super().__init__(ctx)

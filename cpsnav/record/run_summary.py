@@ -1,17 +1,12 @@
 """A typed view of summary.json: what a person asks first about a run, as attributes.
 
-`Summary.from_dict(d)` or `Summary.read(run_dir)`; every field of the file stays reachable
-as `summary["key"]` (and in `data`), including the measurements the typed fields leave out.
+`Summary.from_dict(d)`; every field of the file stays reachable as `summary["key"]` (and in
+`data`), including the measurements the typed fields leave out.
 `monitor` and `tracking` stay mappings: their fields are the monitor's (cpsnav.record.summary).
 """
 
-import json
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
-
-from cpsnav.errors import RecordingError
-from cpsnav.record.recorder import SUMMARY_NAME
 
 
 @dataclass(frozen=True)
@@ -59,12 +54,3 @@ class Summary:
                  for name, link in data["links"].items()}
         fields = {f: data[f] for f in cls.__dataclass_fields__ if f not in ("links", "data")}
         return cls(**fields, links=links, data=data)
-
-    @classmethod
-    def read(cls, run_dir: str | Path) -> "Summary":
-        """The summary.json in `run_dir`; RecordingError if there is none or it is not one."""
-        path = Path(run_dir) / SUMMARY_NAME
-        try:
-            return cls.from_dict(json.loads(path.read_text()))
-        except (OSError, ValueError, KeyError, TypeError) as e:
-            raise RecordingError(f"{path}: not a readable summary ({e})") from e

@@ -46,10 +46,10 @@ from cpsnav.runtime.peer import PeerSchedule
 from cpsnav.seeding import named_rng
 from cpsnav.zenoh_session import (
     TokenWatch,
+    close_all_quietly,
     close_quietly,
     loopback_config,
     subscribe_queue,
-    undeclare_quietly,
 )
 
 log = logging.getLogger("cpsnav.agent")
@@ -142,7 +142,8 @@ class Agent:
             self.inbox.put(_HUB_GONE)
 
     def close(self) -> None:
-        undeclare_quietly(self._token, self.peers, self._hub, *self._subs)
+        close_all_quietly(self._token.undeclare, self.peers.close, self._hub.undeclare,
+                          *(sub.undeclare for sub in self._subs))
 
     def _next(self, timeout: float) -> tuple[str, wire.Header, bytes, int] | None:
         """The next inbox item (key, header, payload, arrival monotonic ns); None on timeout

@@ -30,11 +30,11 @@ from cpsnav.runtime.stats import summarize_ns
 from cpsnav.zenoh_session import (
     Received,
     TokenWatch,
+    close_all_quietly,
     close_quietly,
     free_port,
     loopback_config,
     subscribe_queue,
-    undeclare_quietly,
 )
 
 _POLL_S = 0.05
@@ -59,7 +59,7 @@ class Inbox:
             return None
 
     def close(self) -> None:
-        undeclare_quietly(self._sub)
+        close_all_quietly(self._sub.undeclare)
 
 
 class InboxPublishers:
@@ -142,16 +142,16 @@ def run_zenoh(graph: Graph, mode: str, prefix: str, recorder,
     ep = endpoint(free_port())
     timing["endpoint"] = ep
     session = zenoh.open(loopback_config(listen=[ep]))
-    opened: list = []  # what to close, last first
+    opened: list[Callable[[], None]] = []  # how to close what was opened, last first
     agents = pubs = None
     try:
         # subscribed before the token says the hub is there
         inbox = Inbox(session, prefix, "*/report" if mode == "lockstep" else "**")
-        opened.append(inbox)
+        opened.append(inbox.close)
         pubs = InboxPublishers(session, prefix, tuple(graph.nodes))
-        opened.append(session.liveliness().declare_token(wire.alive_key(prefix, "hub")))
+        opened.append(session.liveliness().declare_token(wire.alive_key(prefix, "hub")).undeclare)
         watch = TokenWatch(session, wire.alive_key(prefix, "*"))
-        opened.append(watch)
+        opened.append(watch.close)
         agents = AgentProcesses(agent_commands(ep), watch, prefix, log_dir)
         if mode == "lockstep":
             recorder.attach_bus(ep, prefix)
@@ -177,8 +177,7 @@ def run_zenoh(graph: Graph, mode: str, prefix: str, recorder,
             timing["agent_exit_status"] = agents.shutdown(
                 None if pubs is None else pubs.stop_all
             )
-        for entity in reversed(opened):
-            undeclare_quietly(entity)
+        close_all_quietly(*reversed(opened))
         close_quietly(session)
 
 
