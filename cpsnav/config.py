@@ -336,6 +336,19 @@ class GraphConfig(Strict):
         return self
 
 
+class MonitorConfig(Strict):
+    """How the monitor judges holds (cpsnav/nodes/monitor.py; README, "The monitor")."""
+
+    # a hold longer than this many command periods lost at least one command: a loss hold
+    loss_hold_factor: Annotated[float, Field(gt=1)] = 1.5
+    # |s_i| up to this: inside the boundary layer, where the signed check (ours) does not
+    # judge s_i and where recovery ends
+    boundary_layer: PositiveFloat = 0.01
+    # a sample fails lhs <= rhs when lhs - rhs > eps_abs + eps_rel (|lhs| + |rhs|)
+    eps_abs: NonNegFloat = 1e-9
+    eps_rel: NonNegFloat = 1e-6
+
+
 class RecordingConfig(Strict):
     """What run.mcap keeps of the depth stream (every n-th frame, scaled) and how often the
     writer flushes (bounds what a kill -9 loses)."""
@@ -355,6 +368,7 @@ class ScenarioConfig(Strict):
     guidance: GuidanceConfig = GuidanceConfig()
     controller: ControllerConfig = ControllerConfig()
     graph: GraphConfig = GraphConfig()
+    monitor: MonitorConfig = MonitorConfig()
     recording: RecordingConfig = RecordingConfig()
     run: RunConfig = RunConfig()
 

@@ -95,6 +95,11 @@ class Graph:
         return {e.name: Link(e.name, e.channel or ChannelConfig(), self.seed)
                 for e in self.edges}
 
+    def input_rates(self, node: str) -> dict[str, float]:
+        """The rate of the node that feeds each connected input of `node`."""
+        return {e.dst_port: self.nodes[e.src_node].rate_hz for e in self.edges
+                if e.dst_node == node}
+
     def receivers(self, node: str) -> dict[str, ReceiverSpec]:
         """The receiver policy of every input of `node` (hold where not configured)."""
         out = dict.fromkeys(self.nodes[node].spec.inputs, ReceiverSpec())

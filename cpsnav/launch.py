@@ -65,10 +65,11 @@ class StatusLine:
         wall = (self.stopped or time.monotonic()) - self.start
         sim = s.get("sim_time_s", 0.0)
         rtf = f"{sim / wall:5.1f}x" if wall > 0 else "  -  "
-        v56, v57 = s.get("violations_56", 0), s.get("violations_57", 0)
-        monitor = f"checks {s.get('checks', 0)}, violations (56) {v56} (57) {v57}"
-        if s.get("last_violation_s") is not None:
-            monitor += f", VIOLATION at {s['last_violation_s']:.2f} s"
+        failed = s.get("failed") or {}
+        monitor = f"loss holds {s.get('loss_holds', 0)}, failed " + " ".join(
+            f"{check} {n}" for check, n in failed.items())
+        if s.get("first_fail_s") is not None:
+            monitor += f", FIRST FAILURE at {s['first_fail_s']:.2f} s"
         hit = "  COLLIDED" if s.get("collided") else ""
         return (f"t {sim:6.2f}/{self.end_s:g} s  RTF {rtf}  losses {s.get('losses', 0)}  "
                 f"monitor: {monitor}{hit}")

@@ -80,8 +80,9 @@ class Odometry:
 
 @dataclass(frozen=True)
 class Truth:
-    """Ground truth for the monitor at every plant step: pose, applied speeds, the actuator's
-    held command and when it arrived (t_cmd < 0: no command yet), contact state."""
+    """Ground truth for the monitor at every plant step: pose, the speeds applied over the
+    step that ended at t, the actuator's command from t on, when it arrived (t_cmd; < 0: no
+    command yet) and its own stamp (t_cmd_sent: the Command's t), contact state."""
 
     TAG: ClassVar[int] = 6
     t: float
@@ -91,6 +92,7 @@ class Truth:
     v: float
     w: float
     t_cmd: float
+    t_cmd_sent: float
     v_cmd: float
     w_cmd: float
     collided: bool
@@ -99,7 +101,9 @@ class Truth:
 
 @dataclass(frozen=True)
 class Reference:
-    """The controller's reference (24) and desired speeds at its step, controller -> monitor."""
+    """What the controller used and sent at its step t, controller -> monitor: the reference
+    (24), the desired speeds, the errors (25) it computed (from its odometry) and the
+    command (v, w) it sent, stamped t."""
 
     TAG: ClassVar[int] = 7
     t: float
@@ -108,6 +112,11 @@ class Reference:
     theta_d: float
     v_d: float
     w_d: float
+    x_e: float
+    y_e: float
+    theta_e: float
+    v: float
+    w: float
 
 
 @dataclass(frozen=True)
@@ -123,29 +132,91 @@ class Collision:
 
 @dataclass(frozen=True)
 class MonitorSample:
-    """(56)-(57) during a hold (both sides of each), z1, Theorem 1 and 2 checks."""
+    """The monitor at one plant step t (cpsnav.nodes.monitor): the surfaces (28), z1 (37)
+    and its rate against (42)'s -w_d z1, Theorem 1's min eig Q and Theorem 2's assumption;
+    when the step lies in a hold (`judged`), dt_s since the held command's instant, both
+    sides of (56)-(57) (`paper`), of (54)-(55) (`reaching`) and the `signed` check (ours;
+    nan inside the boundary layer), each check's margin and verdict. Values that do not
+    apply are nan (null in run.mcap)."""
 
     TAG: ClassVar[int] = 9
     t: float
-    hold_s: float
-    e1: float
-    rhs56: float
-    ok56: bool
-    lhs57: float
-    rhs57: float
-    ok57: bool
+    s1: float
+    s2: float
     z1: float
+    z1_rate: float
+    z1_rate_42: float
     min_eig_q: float
     theorem2: bool
+    judged: bool
+    loss: bool
+    void: bool
+    hold_start_s: float
+    dt_s: float
+    e1: float
+    rhs56: float
+    lhs57: float
+    rhs57: float
+    ds1: float
+    rhs54: float
+    ds2: float
+    rhs55: float
+    signed1: float
+    signed2: float
+    margin_paper: float
+    margin_reaching: float
+    margin_signed: float
+    fail_paper: bool
+    fail_reaching: bool
+    fail_signed: bool
+
+
+@dataclass(frozen=True)
+class LossHold:
+    """One loss hold, judged (cpsnav.nodes.monitor): the held command (its instant t_cmd_s,
+    its arrival start_s, held until start_s + length_s), the applied speeds' range, the
+    watchdog, per check the dt of its first failure, its smallest margin and where,
+    peak |s1|, |s2|, z1 at the start and the end, the recovery time. t is when it was
+    complete: recovered, or the run's end. nan: none (null in run.mcap and summary.json)."""
+
+    TAG: ClassVar[int] = 10
+    t: float
+    t_cmd_s: float
+    start_s: float
+    length_s: float
+    v_held: float
+    w_held: float
+    v_min: float
+    v_max: float
+    w_min: float
+    w_max: float
+    watchdog_fired: bool
+    watchdog_s: float
+    samples: int
+    void_samples: int
+    paper_first_fail_s: float
+    paper_min_margin: float
+    paper_min_margin_at_s: float
+    reaching_first_fail_s: float
+    reaching_min_margin: float
+    reaching_min_margin_at_s: float
+    signed_first_fail_s: float
+    signed_min_margin: float
+    signed_min_margin_at_s: float
+    peak_abs_s1: float
+    peak_abs_s2: float
+    z1_start: float
+    z1_end: float
+    recovery_s: float
 
 
 Message = Pose | DepthFrame | Desired | Command | Odometry | Truth | Reference | Collision | (
-    MonitorSample
+    MonitorSample | LossHold
 )
 TYPES: dict[int, type] = {
     cls.TAG: cls
     for cls in (Pose, DepthFrame, Desired, Command, Odometry, Truth, Reference, Collision,
-                MonitorSample)
+                MonitorSample, LossHold)
 }
 
 

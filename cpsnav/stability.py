@@ -1,8 +1,10 @@
 """Stability checks of Section VI: z1 (37), (42), Theorem 1's Krasovskii Q, Theorem 2's
-assumption, and the burst-loss conditions (56)-(57). Pure functions, no state.
+assumption, the burst-loss conditions (56)-(57), the reaching conditions (54)-(55) and our
+sign-correct form of them. Pure functions, no state.
 
-Inputs: tracking errors (25), desired speeds (v_d, w_d), the held command during a loss, and the
-gains k1, k2 of (35). Outputs: numbers, matrices and (lhs, rhs, holds) triples.
+Inputs: tracking errors (25), desired speeds (v_d, w_d), the held command during a loss, the
+applied speeds, and the gains k1, k2 of (35). Outputs: numbers, matrices and Conditions
+lhs <= rhs with their margin rhs - lhs.
 
 What the derivation gives where the print differs (checked in tests/test_stability.py):
 - J, row 3: from (42), df3/ds1 = -w_d + k2 B_s + 2 v_d C_s - k1 A_s. The printed J has only
@@ -14,7 +16,14 @@ What the derivation gives where the print differs (checked in tests/test_stabili
 - (48)-(49): a closing bracket is missing after y_e(t + dt); with it restored they are (31)
   with (26) at t + dt under the held v(t), w(t), and substituting (46)-(47) gives (50)-(53)
   exactly. So (51) and (53) hold only when the held (v, w) were computed by (35) at t from the
-  same errors (ground truth); otherwise e1 still follows its definition but (51) does not.
+  same errors; the monitor takes t as the command's own instant and the errors the controller
+  computed then, so that they do.
+- (54)-(57) are blind to the sign of s. The reaching law (36) is an equality; its one-sided
+  form must bound d|s1|/dt. For s1 < 0, tanh s1 < 0 and (54) reads ds1/dt <= k1 |tanh s1|,
+  which every ds1/dt <= 0 satisfies: s1 may run away from 0 at any speed. (56) is (54) with
+  (51) substituted and inherits it; (55) and (57) likewise for s2. `signed_conditions` (ours)
+  is the one-sided form that means convergence: sgn(s1) (ds1/dt + k1 tanh s1) <= 0 and
+  sgn(s2) (ds2/dt - k1 tanh s1 + k2 tanh s2) <= 0.
 """
 
 import math
@@ -23,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cpsnav.control.smc import surfaces
+from cpsnav.control.tracking import error_dynamics
 
 Errors = tuple[float, float, float]
 
@@ -104,9 +114,21 @@ def e2(wd_t: float, wd_dt: float) -> float:
     return -wd_dt + wd_t
 
 
+def surface_rates(err: Errors, v: float, w: float, vd: float, wd: float) -> tuple[float, float]:
+    """(ds1/dt, ds2/dt) of the surfaces (28) along (26) at the speeds (v, w) applied."""
+    dxe, dye, dte = error_dynamics(*err, v, w, vd, wd)  # (26)
+    return dxe - dye, -dxe + dye + dte  # (28)
+
+
+def z1_rate_of(err: Errors, v: float, w: float, vd: float, wd: float) -> float:
+    """dz1/dt = dx_e/dt + dy_e/dt along (26) at the speeds (v, w) applied, (37)."""
+    dxe, dye, _ = error_dynamics(*err, v, w, vd, wd)  # (26)
+    return dxe + dye
+
+
 @dataclass(frozen=True)
 class Condition:
-    """One inequality lhs <= rhs, (56) or (57)."""
+    """One inequality lhs <= rhs: (54)-(57) or a signed check."""
 
     lhs: float
     rhs: float
@@ -114,6 +136,34 @@ class Condition:
     @property
     def holds(self) -> bool:
         return self.lhs <= self.rhs
+
+    @property
+    def margin(self) -> float:
+        """rhs - lhs: how far from failing (< 0: failing)."""
+        return self.rhs - self.lhs
+
+    def fails(self, eps_abs: float, eps_rel: float) -> bool:
+        """lhs exceeds rhs by more than eps_abs + eps_rel (|lhs| + |rhs|)."""
+        return self.lhs - self.rhs > eps_abs + eps_rel * (abs(self.lhs) + abs(self.rhs))
+
+
+def reaching_conditions(err_dt: Errors, ds1: float, ds2: float, k1: float,
+                        k2: float) -> tuple[Condition, Condition]:
+    """(54) ds1/dt <= -k1 tanh s1 and (55) ds2/dt <= k1 tanh s1 - k2 tanh s2, at t + dt."""
+    s1, s2 = surfaces(*err_dt)  # (28)
+    t1, t2 = math.tanh(s1), math.tanh(s2)
+    return Condition(ds1, -k1 * t1), Condition(ds2, k1 * t1 - k2 * t2)  # (54), (55)
+
+
+def signed_conditions(err_dt: Errors, ds1: float, ds2: float, k1: float, k2: float,
+                      layer: float) -> tuple[Condition | None, Condition | None]:
+    """Ours: sgn(s1) (ds1/dt + k1 tanh s1) <= 0 and sgn(s2) (ds2/dt - k1 tanh s1 + k2 tanh s2)
+    <= 0, (36) as a bound on d|s_i|/dt; None for s_i inside the boundary layer |s_i| <= layer."""
+    s1, s2 = surfaces(*err_dt)  # (28)
+    t1, t2 = math.tanh(s1), math.tanh(s2)
+    c1 = Condition(math.copysign(1.0, s1) * (ds1 + k1 * t1), 0.0)  # (36), first row
+    c2 = Condition(math.copysign(1.0, s2) * (ds2 - k1 * t1 + k2 * t2), 0.0)  # (36), second row
+    return (c1 if abs(s1) > layer else None), (c2 if abs(s2) > layer else None)
 
 
 @dataclass(frozen=True)

@@ -245,7 +245,9 @@ def test_run_passes_the_overridden_config(tmp_path, capsys, launch):
         "real_time_factor": 12.5, "content_hash": "ab" * 32,
         "links": {"controller.cmd->plant.cmd": {"sent": 300, "delivered": 240, "dropped": 60,
                                                 "late": 0, "loss_rate": 0.2, "max_burst": 40}},
-        "monitor": {"holds": 2, "checks": 600, "violations_56": 0, "violations_57": 1},
+        "monitor": {"loss_hold_count": 2, "failed": {"paper": 2, "reaching": 2, "signed": 1},
+                    "shortest_first_fail_s": {"paper": 0.02, "reaching": 0.02,
+                                              "signed": 3.72}},
     }
     argv = ["run", str(FIG20), "--set", "run.seed=3", "--seed", "7", "--mode", "realtime",
             "--transport", "inproc", "--duration", "2.5", "--out", str(tmp_path),
@@ -261,7 +263,8 @@ def test_run_passes_the_overridden_config(tmp_path, capsys, launch):
     assert out_dir == tmp_path
     out = capsys.readouterr().out
     for text in ("status completed", "collided False", "0.123 m", "real-time factor 12.50",
-                 "controller.cmd->plant.cmd: 60 of 300 lost", "(57) 1", "ab" * 32,
+                 "controller.cmd->plant.cmd: 60 of 300 lost",
+                 "2 loss holds; failed: paper 2 (first after 0.02 s)", "ab" * 32,
                  f"out {tmp_path}"):
         assert text in out
 

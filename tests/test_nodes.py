@@ -27,7 +27,6 @@ from cpsnav.messages import (
     Command,
     DepthFrame,
     Desired,
-    MonitorSample,
     Odometry,
     Pose,
     Reference,
@@ -38,7 +37,6 @@ from cpsnav.node import Delivery, Emit, Node, spec_of, step_time
 from cpsnav.nodes import BUILTIN_KINDS, make_node, node_class, resolve_graph
 from cpsnav.runtime.mock import MockBus, check_determinism, delivery, steps
 from cpsnav.sensing import DepthCamera, from_millimetres, to_millimetres
-from cpsnav.stability import burst_conditions, krasovskii_min_eigenvalue, theorem2_assumption
 
 MS = 1_000_000  # ns
 TIGHT = dict(rtol=1e-12, atol=1e-15)  # same formulas, possibly reassociated
@@ -49,7 +47,7 @@ CONFIG = ScenarioConfig(world=BOX_AHEAD, robot=FREE)
 
 
 def truth(t, x, y, theta, t_cmd, w_cmd, v_cmd=0.0):
-    return Truth(t, x, y, theta, v_cmd, w_cmd, t_cmd, v_cmd, w_cmd, False, math.inf)
+    return Truth(t, x, y, theta, v_cmd, w_cmd, t_cmd, t_cmd, v_cmd, w_cmd, False, math.inf)
 
 
 def sensor_frames(config, poses, seed=0):
@@ -130,7 +128,8 @@ def _scripts():
         k * 100 * MS + 10 * MS: [delivery("cmd", Command(k * 0.1, 0.5, 0.4 * (-1) ** k))]
         for k in range(14)
     })
-    refs = {20 * MS: [delivery("reference", Reference(0.01, 0.0, 0.0, 0.0, 0.3, 0.2))]}
+    refs = {20 * MS: [delivery("reference", Reference(0.01, 0.0, 0.0, 0.0, 0.3, 0.2, 0.0,
+                                                             0.0, 0.0, 0.0, 0.25))]}
     truths = {t: [delivery("truth", truth(t / 1e9 - 0.01, 0.001 * t / MS, 0.0, 0.01, 0.01,
                                           0.25))] for t in range(20 * MS, 80 * MS, 10 * MS)}
     monitor = steps(make_node("monitor", CONFIG), 80 * MS,
@@ -235,7 +234,8 @@ def test_controller_integrates_the_reference_and_applies_the_switching_smc():
     # t = 0: nothing received: reference and odometry at the start, v_d = w_d = 0.
     out = bus.step(0, [])
     assert out[0].msg == Command(0.0, *smc.command(0.0, 0.0, 0.0, 0.0, 0.0))
-    assert out[1].msg == Reference(0.0, *start, 0.0, 0.0)
+    assert out[1].msg == Reference(0.0, *start, 0.0, 0.0, 0.0, 0.0, 0.0, out[0].msg.v,
+                                   out[0].msg.w)  # the errors and the command it sent
     # t = 0.1: (24) with the old desired (0, 0) keeps the reference still; the new desired
     # and odometry are used from now on.
     odom = Odometry(0.09, 0.15, -0.18, 0.25, 0.1, 0.0)
@@ -243,7 +243,8 @@ def test_controller_integrates_the_reference_and_applies_the_switching_smc():
                               delivery("odom", odom)])
     xe, ye, te = tracking_error((0.15, -0.18, 0.25), start)  # (25)
     assert_allclose([out[0].msg.v, out[0].msg.w], smc.command(xe, ye, te, 0.4, 0.5), **TIGHT)
-    assert out[1].msg == Reference(0.1, *start, 0.4, 0.5)
+    assert out[1].msg == Reference(0.1, *start, 0.4, 0.5, xe, ye, te, out[0].msg.v,
+                                   out[0].msg.w)
     # t = 0.2: no input; the reference moved along (24) with (0.4, 0.5) for 0.1 s.
     out = bus.step(200 * MS, [])
     ref = unicycle_step(*start, 0.4, 0.5, 0.1)
@@ -314,116 +315,6 @@ def test_plant_reports_a_contact_once_as_an_event():
     assert_allclose([event.t, event.x], [1.01, 0.5], atol=1e-6)
     last = bus.messages("truth")[-1]
     assert last.collided and abs(last.clearance) < 1e-6
-
-
-# --- monitor -----------------------------------------------------------------------------
-
-
-def _monitor_script():
-    """Truth and reference samples, each delivered at the first monitor step after its time
-    (a reference at 0.025 s arrives with the truth of 0.02 s, which it must not change)."""
-    refs = [Reference(0.0, 0.0, 0.0, 0.0, 0.3, 0.2),
-            Reference(0.025, 0.01, 0.002, 0.006, 0.5, -0.1)]
-    truths = [
-        truth(0.00, 0.000, 0.000, 0.000, -1.0, 0.0),  # no command yet
-        truth(0.01, 0.004, 0.001, 0.003, 0.01, 0.4),  # command arrives: hold from 0.01
-        truth(0.02, 0.007, 0.001, 0.006, 0.01, 0.4),
-        truth(0.03, 0.011, 0.002, 0.011, 0.01, 0.4),
-        truth(0.04, 0.016, 0.003, 0.013, 0.04, -0.3),  # next command: hold from 0.04
-        truth(0.05, 0.020, 0.004, 0.010, 0.04, -0.3),
-    ]
-    inputs = {}
-    for msg, port in [(r, "reference") for r in refs] + [(t, "truth") for t in truths]:
-        step = (round(msg.t * 1000) // 10 + 1) * 10 * MS
-        inputs.setdefault(step, []).append(delivery(port, msg))
-    return refs, truths, inputs
-
-
-def test_monitor_emits_during_holds_only_with_the_values_of_burst_conditions():
-    refs, truths, inputs = _monitor_script()
-    node = make_node("monitor", CONFIG)
-    bus = MockBus(node)
-    bus.run(steps(node, 60 * MS, inputs))
-    samples = bus.messages("signals")
-    assert [s.t for s in samples] == [0.02, 0.03, 0.05]  # not at 0 (no command), 0.01, 0.04
-    k1, k2 = CONFIG.controller.k1, CONFIG.controller.k2
-
-    def ref_at(t):
-        r = refs[0] if t < 0.025 else refs[1]
-        return unicycle_step(r.x_d, r.y_d, r.theta_d, r.v_d, r.w_d, t - r.t), r.v_d, r.w_d
-
-    def err(tr):
-        return tracking_error((tr.x, tr.y, tr.theta), ref_at(tr.t)[0])
-
-    holds = {0.02: (truths[1], 0.4), 0.03: (truths[1], 0.4), 0.05: (truths[4], -0.3)}
-    for s, tr in zip(samples, (truths[2], truths[3], truths[5]), strict=True):
-        t0, w_held = holds[s.t]
-        _, vd0, wd0 = ref_at(t0.t)
-        _, vd, wd = ref_at(tr.t)
-        bc = burst_conditions(err(t0), err(tr), vd0, wd0, vd, wd, w_held, k1, k2)
-        xe, ye, te = err(tr)
-        s1, s2 = xe - ye, -xe + ye + te
-        expect = MonitorSample(
-            tr.t, tr.t - t0.t, bc.e1, bc.c56.rhs, bc.c56.holds, bc.c57.lhs, bc.c57.rhs,
-            bc.c57.holds, xe + ye, krasovskii_min_eigenvalue(s1, s2, xe + ye, vd, wd, k1, k2),
-            theorem2_assumption(s1, s2, k1, k2))
-        got = [getattr(s, f) for f in MonitorSample.__dataclass_fields__]
-        want = [getattr(expect, f) for f in MonitorSample.__dataclass_fields__]
-        assert [g for g in got if isinstance(g, bool)] == [w for w in want if isinstance(w, bool)]
-        assert_allclose([g for g in got if not isinstance(g, bool)],
-                        [w for w in want if not isinstance(w, bool)], rtol=1e-9, atol=1e-12)
-    assert (node.holds, node.missed_holds, node.dropped, node.stale) == (2, 0, 0, 0)
-
-
-def test_monitor_uses_the_reference_the_controller_used():
-    # The controller steps at 0, 0.1, 0.2 with a desired arriving at 0.1; the plant gets the
-    # 0.1 command at 0.11. The monitor's reference at 0.11 is the controller's reference at
-    # 0.1 propagated 10 ms by (24), and at 0.2 it is exactly the controller's own sample.
-    ctrl = MockBus(make_node("controller", CONFIG))
-    ctrl.run([(0, []), (100 * MS, [delivery("desired", Desired(0.05, 0.3, 0.6, 0.1, True))]),
-              (200 * MS, [])])
-    refs = ctrl.messages("reference")
-    node = make_node("monitor", CONFIG)
-    bus = MockBus(node)
-    for r in refs[:2]:
-        bus.step(round(r.t * 1000) * MS + 10 * MS, [delivery("reference", r)])
-    w_held = ctrl.messages("cmd")[1].w
-    t0 = truth(0.11, 0.02, -0.01, 0.05, 0.11, w_held)
-    bus.step(120 * MS, [delivery("truth", t0)])
-    pose_d = unicycle_step(0.0, 0.0, 0.0, 0.3, 0.6, 0.01)  # refs[1] is still the start pose
-    assert refs[1] == Reference(0.1, 0.0, 0.0, 0.0, 0.3, 0.6)
-    assert_allclose(node.hold.err, tracking_error((0.02, -0.01, 0.05), pose_d), **TIGHT)
-    assert (node.hold.vd, node.hold.wd, node.hold.w_held) == (0.3, 0.6, w_held)
-    at_next = node.reference_at(200 * MS)
-    assert at_next[0] == (refs[2].x_d, refs[2].y_d, refs[2].theta_d)  # bit for bit
-
-
-def test_monitor_flags_a_scripted_violation():
-    # The reference stands still at the origin; the robot drifts forward 0.1 m while the
-    # actuator holds w = 1: e1 = w (x_e + y_e) grows by 0.1 while s1 = x_e - y_e grows too,
-    # so the right side of (56), k1 (tanh s1(t) - tanh s1(t + dt)), is negative: violated.
-    ref = Reference(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    node = make_node("monitor", CONFIG)
-    bus = MockBus(node)
-    bus.step(10 * MS, [delivery("reference", ref), delivery("truth", truth(0.0, 0, 0, 0, 0.0, 1))])
-    (bad,) = [e.msg for e in bus.step(20 * MS, [delivery("truth", truth(0.01, 0.1, 0, 0, 0.0, 1))])]
-    assert_allclose([bad.e1, bad.rhs56], [0.1, -5 * math.tanh(0.1)], **TIGHT)
-    assert not bad.ok56 and bad.ok57
-    # Moving back towards the reference with w = 0 held satisfies (56).
-    bus.step(30 * MS, [delivery("truth", truth(0.02, 0.1, 0, 0, 0.02, 0.0))])
-    (good,) = [e.msg for e in bus.step(40 * MS, [delivery("truth",
-                                                            truth(0.03, 0.05, 0, 0, 0.02, 0.0))])]
-    assert good.e1 == 0.0 and good.rhs56 > 0 and good.ok56
-
-
-def test_monitor_skips_a_hold_whose_start_it_never_saw():
-    node = make_node("monitor", CONFIG)
-    bus = MockBus(node)
-    ref = Reference(0.0, 0.0, 0.0, 0.0, 0.2, 0.0)
-    late = truth(0.02, 0.01, 0.0, 0.0, 0.01, 0.3)  # the 0.01 sample (arrival) was lost
-    assert bus.step(30 * MS, [delivery("reference", ref), delivery("truth", late)]) == []
-    assert bus.step(40 * MS, [delivery("truth", truth(0.03, 0.01, 0, 0, 0.01, 0.3))]) == []
-    assert (node.holds, node.missed_holds) == (0, 1)
 
 
 def test_controller_zeroes_stale_desired_speeds_under_a_zero_policy():

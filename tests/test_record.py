@@ -23,7 +23,7 @@ from cpsnav.config import Box, Cylinder, ScenarioConfig, Wall, WorldConfig
 from cpsnav.messages import encode
 from cpsnav.record import Recorder
 from cpsnav.record.read import RecordingError, depth_image, read_run
-from cpsnav.record.report import RunData
+from cpsnav.record.report import RunData, hold_table
 
 NS = 1_000_000_000
 CMD_EDGE = "controller.cmd->plant.cmd"
@@ -42,6 +42,20 @@ def config(**recording) -> ScenarioConfig:
                           recording={"depth_every_n": 6, "depth_scale": 0.5, **recording})
 
 
+def monitor_sample(t: float, **values) -> m.MonitorSample:
+    """A MonitorSample at t: every float nan, every flag False, but `values`."""
+    blank = {f.name: False if f.type in (bool, "bool") else math.nan
+             for f in dataclasses.fields(m.MonitorSample)}
+    return m.MonitorSample(**{**blank, "t": t, **values})
+
+
+def loss_hold(**values) -> m.LossHold:
+    """A LossHold: every float nan, every count 0, every flag False, but `values`."""
+    kinds = {bool: False, "bool": False, int: 0, "int": 0}
+    blank = {f.name: kinds.get(f.type, math.nan) for f in dataclasses.fields(m.LossHold)}
+    return m.LossHold(**{**blank, **values})
+
+
 def ns(t: float) -> int:
     return round(t * NS)
 
@@ -52,19 +66,21 @@ def emit(node, port, t, seq, msg):
 
 def stream() -> list[tuple]:
     """One synthetic second: plant at 100 Hz, sensor and guidance at 30 Hz, controller at 10 Hz,
-    three monitor samples (one failing (56), one failing (57)), a collision, some fates."""
+    three monitor samples (two in the loss hold 0.2 -> 0.5, failing `paper` and `signed`, one
+    failing `paper` in a normal gap) and the hold's record, a collision, some fates."""
     ev = []
     for k in range(101):
         t = k / 100
         t_cmd = max((a for a in ARRIVALS if a < t - 1e-9), default=-1.0)
         ev.append(emit("plant", "truth", t, k, m.Truth(t, 0.5 * t, 0.0, 0.0, 0.5, 0.0, t_cmd,
-                                                       0.5, 0.0, False, 2.0 - t)))
+                                                       t_cmd, 0.5, 0.0, False, 2.0 - t)))
         ev.append(emit("plant", "pose", t, k, m.Pose(t, 0.5 * t, 0.0, 0.3)))
     for k in range(11):
         t = k / 10
         sign = 1 if k % 2 == 0 else -1
         ev.append(emit("controller", "reference", t, k,
-                       m.Reference(t, 0.5 * t - 0.1 * sign, -0.2, -0.05, 0.5, 0.0)))
+                       m.Reference(t, 0.5 * t - 0.1 * sign, -0.2, -0.05, 0.5, 0.0, 0.1, 0.2,
+                                   0.05, 0.5, 0.0)))
         ev.append(emit("controller", "cmd", t, k, m.Command(t, 0.5, 0.01 * k)))
     for k in range(31):
         t = k / 30
@@ -72,11 +88,24 @@ def stream() -> list[tuple]:
         ev.append(emit("sensor", "frame", t, k, m.DepthFrame(t, depth)))
         ev.append(emit("guidance", "desired", t, k, m.Desired(t, 0.5, 0.0, 0.1, False)))
     ev.append(emit("plant", "event", 0.55, 0, m.Collision(0.55, 0.275, 0.0, 1)))
-    for i, (t, ok56, ok57) in enumerate([(0.3, True, True), (0.4, False, True),
-                                         (0.45, True, False)]):
-        ev.append(emit("monitor", "signals", t, i,
-                       m.MonitorSample(t, t - 0.2, 0.1, 0.2, ok56, -0.1, 0.3, ok57, 0.3, 0.5,
-                                       True)))
+    samples = [
+        monitor_sample(0.3, judged=True, loss=True, hold_start_s=0.2, fail_paper=True,
+                       margin_paper=-0.2, margin_reaching=0.1, min_eig_q=0.5, theorem2=True),
+        monitor_sample(0.4, judged=True, loss=True, hold_start_s=0.2, fail_signed=True,
+                       margin_paper=0.3, margin_signed=-0.1, min_eig_q=-0.5),
+        monitor_sample(0.65, judged=True, hold_start_s=0.6, fail_paper=True, margin_paper=-0.5,
+                       z1=0.25),
+    ]
+    for i, sample in enumerate(samples):
+        ev.append(emit("monitor", "signals", sample.t, i, sample))
+    hold = loss_hold(t=0.5, t_cmd_s=0.19, start_s=0.2, length_s=0.3, v_held=0.5, w_held=0.0,
+                     v_min=0.5, v_max=0.5, w_min=0.0, w_max=0.0, samples=30,
+                     paper_first_fail_s=0.11, paper_min_margin=-0.2, paper_min_margin_at_s=0.11,
+                     reaching_min_margin=0.1, reaching_min_margin_at_s=0.11,
+                     signed_first_fail_s=0.21, signed_min_margin=-0.1,
+                     signed_min_margin_at_s=0.21, peak_abs_s1=0.3, peak_abs_s2=0.1,
+                     z1_start=0.1, z1_end=0.2, recovery_s=0.0)
+    ev.append(emit("monitor", "holds", 0.5, 0, hold))
     fates = [("delivered", "s", 0.0), ("dropped", "bad", None), ("dropped", "bad", None),
              ("delivered", "good", 0.3), ("late", "good", 0.6), ("dropped", "rate", None)]
     for seq, (fate, state, t_del) in enumerate(fates):
@@ -121,9 +150,22 @@ def test_summary_fields_by_hand(recorded):
     assert s["links"][CMD_EDGE] == {"sent": 6, "delivered": 2, "dropped": 3, "late": 1,
                                     "loss_rate": pytest.approx(3 / 5), "max_burst": 2}
     assert s["links"][POSE_EDGE]["loss_rate"] == 0.0
-    # all three samples lie inside the one hold (0.2, 0.5]: the loss counts equal the totals
-    assert s["monitor"] == {"holds": 1, "checks": 3, "violations_56": 1, "violations_57": 1,
-                            "violations_56_in_losses": 1, "violations_57_in_losses": 1}
+    mon = s["monitor"]
+    assert (mon["loss_hold_count"], mon["failed"]) == (1, {"paper": 1, "reaching": 0,
+                                                           "signed": 1})
+    assert mon["shortest_first_fail_s"] == {"paper": 0.11, "reaching": None, "signed": 0.21}
+    assert mon["worst_margin"] == {"paper": -0.2, "reaching": 0.1, "signed": -0.1}
+    [hold] = mon["loss_holds"]
+    assert hold["checks"]["signed"] == {"first_fail_s": 0.21, "min_margin": -0.1,
+                                        "min_margin_at_s": 0.21}
+    assert (hold["v_applied"], hold["watchdog_s"], hold["recovery_s"]) == ([0.5, 0.5], None, 0.0)
+    assert mon["theorems"] == {"samples": 3, "q_positive_fraction": pytest.approx(1 / 3),
+                               "theorem2_fraction": pytest.approx(1 / 3), "z1_end": 0.25}
+    # the sample in the normal gap after 0.6 is a diagnostic, apart from the headline
+    assert mon["diagnostics"] == {"normal_gap_samples": 1,
+                                  "failed_samples": {"paper": 1, "reaching": 0, "signed": 0},
+                                  "worst_margin": {"paper": -0.5, "reaching": None,
+                                                   "signed": None}}
     # errors (25) at theta = 0: x_e = +-0.1 alternating, y_e = 0.2, theta_e = 0.05
     assert_allclose([s["tracking"][k] for k in ("rms_xe", "rms_ye", "rms_te")],
                     [0.1, 0.2, 0.05], rtol=1e-9)
@@ -134,20 +176,21 @@ def test_summary_fields_by_hand(recorded):
 def test_summary_without_obstacles_or_truth_uses_null(tmp_path):
     rec = Recorder(tmp_path, ScenarioConfig(), {})
     rec.on_emit("plant", "truth", 0, 0,
-                m.Truth(0.0, 0, 0, 0, 0, 0, -1.0, 0, 0, False, math.inf), None)
+                m.Truth(0.0, 0, 0, 0, 0, 0, -1.0, -1.0, 0, 0, False, math.inf), None)
     s = rec.finish("aborted", "interrupted (SIGINT)",
                    {**TIMING, "wall_time_s": 0.0, "jitter_ms": math.nan})
     assert (s["status"], s["error"]) == ("aborted", "interrupted (SIGINT)")
     assert s["min_clearance_m"] is None and s["real_time_factor"] is None
     assert s["jitter_ms"] is None and s["tracking"]["rms_xe"] is None
-    assert s["monitor"]["holds"] == 0
+    assert s["monitor"]["loss_hold_count"] == 0 and s["monitor"]["loss_holds"] == []
 
 
 def test_status_and_misuse(tmp_path):
     rec = Recorder(tmp_path, config(), {})
     feed(rec, stream())
-    assert rec.status() == {"sim_time_s": 1.0, "losses": 3, "checks": 3, "violations_56": 1,
-                            "violations_57": 1, "last_violation_s": 0.45, "collided": True}
+    assert rec.status() == {"sim_time_s": 1.0, "losses": 3, "loss_holds": 1,
+                            "failed": {"paper": 1, "reaching": 0, "signed": 1},
+                            "first_fail_s": 0.3, "collided": True}
     with pytest.raises(ValueError, match="status"):
         rec.finish("done", None, TIMING)
     with pytest.raises(ValueError, match="wall_time_s"):
@@ -173,8 +216,7 @@ def test_mcap_topics_schemas_and_log_times(recorded):
         assert {s.encoding for s in summary.schemas.values()} == {"jsonschema"}
         truth_times = [msg.log_time for _, _, msg in reader.iter_messages(["/plant/truth"])]
         fates = [json.loads(msg.data) for _, _, msg in reader.iter_messages(["/channel/fates"])]
-        violations = [json.loads(msg.data)
-                      for _, _, msg in reader.iter_messages(["/monitor/violations"])]
+        holds = [json.loads(msg.data) for _, _, msg in reader.iter_messages(["/monitor/holds"])]
         scene = [(msg.log_time, json.loads(msg.data))
                  for _, _, msg in reader.iter_messages(["/scene"])]
         meta = {r.name: r.metadata for r in reader.iter_metadata()}
@@ -183,7 +225,7 @@ def test_mcap_topics_schemas_and_log_times(recorded):
         "/sensor/frame": "foxglove.RawImage", "/plant/truth": "cpsnav.Truth",
         "/controller/reference": "cpsnav.Reference", "/controller/cmd": "cpsnav.Command",
         "/guidance/desired": "cpsnav.Desired", "/plant/event": "cpsnav.Collision",
-        "/monitor/signals": "cpsnav.MonitorSample", "/monitor/violations": "cpsnav.MonitorSample",
+        "/monitor/signals": "cpsnav.MonitorSample", "/monitor/holds": "cpsnav.LossHold",
         "/channel/fates": "cpsnav.FateRecord",
     }
     assert truth_times == [k * NS // 100 for k in range(101)]
@@ -192,7 +234,7 @@ def test_mcap_topics_schemas_and_log_times(recorded):
     assert (s["links"][POSE_EDGE]["sent"], s["links"][POSE_EDGE]["delivered"]) == (2, 2)
     assert {"link": CMD_EDGE, "seq": 1, "t_send": 0.1, "fate": "dropped", "state": "bad",
             "t_deliver": None} in fates
-    assert [v["t"] for v in violations] == [0.4, 0.45]
+    assert [(h["start_s"], h["watchdog_s"]) for h in holds] == [(0.2, None)]  # nan as null
     assert scene[0][0] == 0
     entity = scene[0][1]["entities"][0]
     assert (len(entity["cubes"]), len(entity["cylinders"])) == (2, 1)
@@ -338,14 +380,20 @@ def test_sixty_seconds_at_full_resolution_stay_under_50_mb(tmp_path):
     frame = payload = None
     for k in range(60 * 100 + 1):
         t = k / 100
-        truth = m.Truth(t, 0.3 * t, 0.01 * t, 0.1, 0.3, 0.01, t - 0.05, 0.3, 0.01, False, 1.5)
+        truth = m.Truth(t, 0.3 * t, 0.01 * t, 0.1, 0.3, 0.01, t - 0.05, t - 0.06, 0.3, 0.01,
+                        False, 1.5)
         for port, msg in (("truth", truth), ("pose", m.Pose(t, 0.3 * t, 0.01 * t, 0.1)),
                           ("odom", m.Odometry(t, 0.3 * t, 0.01 * t, 0.1, 0.3, 0.01))):
             rec.on_emit("plant", port, ns(t), k, msg, None)
             edge = f"plant.{port}->x"
             rec.on_fate(edge, FateRecord(edge, k, t, "delivered", "s", t))
         rec.on_emit("monitor", "signals", ns(t), k,
-                    m.MonitorSample(t, 0.05, 0.1, 0.2, True, -0.1, 0.3, True, 0.3, 0.5, True),
+                    monitor_sample(t, s1=0.01, s2=0.02, z1=0.3, z1_rate=0.1, z1_rate_42=0.1,
+                                   min_eig_q=0.5, theorem2=True, judged=True, loss=True,
+                                   hold_start_s=t - 0.05, dt_s=0.06, e1=0.1, rhs56=0.2,
+                                   lhs57=0.1, rhs57=0.2, ds1=0.1, rhs54=0.2, ds2=0.1,
+                                   rhs55=0.2, signed1=0.1, signed2=0.1, margin_paper=0.1,
+                                   margin_reaching=0.1, margin_signed=-0.1, fail_signed=True),
                     None)
         if k % 10 == 0:
             rec.on_emit("controller", "cmd", ns(t), k // 10, m.Command(t, 0.3, 0.01), None)
@@ -376,7 +424,8 @@ def test_report_command_writes_the_panels(tmp_path, recorded, capsys):
     names = [Path(p).name for p in printed]
     assert names == ["a_trajectories.png", "b_errors.png", "c_surfaces.png",
                      "d_linear_velocity.png", "e_angular_velocity.png", "f_bound_56.png",
-                     "g_bound_57.png", "overview.png"]
+                     "g_bound_57.png", "h_margins.png", "i_z1_rate.png", "j_loss_holds.png",
+                     "overview.png"]
     for p in printed:
         assert Path(p).parent == run / "report"
         assert Path(p).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -384,8 +433,12 @@ def test_report_command_writes_the_panels(tmp_path, recorded, capsys):
 
 def test_report_data_from_the_recording(recorded):
     data = RunData(read_run(recorded[0] / "run.mcap"))
-    assert len(data.mon["t"]) == 3  # /monitor/signals only, not its violations copy
-    assert data.holds == [pytest.approx((0.2, 0.5))]
+    assert len(data.mon["t"]) == 3
+    assert [(h["start_s"], h["length_s"]) for h in data.holds] == [(0.2, 0.3)]
+    # the loss-hold curves leave out the sample of the normal gap at 0.65
+    assert_allclose(data.in_loss_holds("margin_paper"), [-0.2, 0.3, np.nan])
+    header, rows = hold_table(data.holds)
+    assert len(header) == len(rows[0]) and rows[0][3] == "0.11 / -0.2"
     assert data.collisions == [(0.275, 0.0)]
     assert_allclose(data.err["xe"], [0.1 * (-1) ** k for k in range(11)], atol=1e-12)
     assert_allclose(data.s1, data.err["xe"] - data.err["ye"], atol=1e-15)  # (28)

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap.records import Chunk, Message, MessageIndex
 from mcap.stream_reader import StreamReader
-from test_record import TIMING, config, feed, stream
+from test_record import TIMING, config, feed, loss_hold, monitor_sample, stream
 
 from channel.records import FATES, FateRecord
 from cpsnav import messages as m
@@ -29,10 +29,11 @@ FLAT = [
     m.Desired(0.2, 0.5, -0.01, 12.5, True),
     m.Command(0.3, 0.4, 1e-5),
     m.Odometry(0.4, 1.0, 2.0, 3.0, 0.5, -0.25),
-    m.Truth(0.5, 1.0, 2.0, 0.1, 0.5, 0.0, -1.0, 0.5, 0.0, False, math.inf),
-    m.Reference(0.6, 1.0, 2.0, 0.1, 0.5, 0.0),
+    m.Truth(0.5, 1.0, 2.0, 0.1, 0.5, 0.0, -1.0, -1.0, 0.5, 0.0, False, math.inf),
+    m.Reference(0.6, 1.0, 2.0, 0.1, 0.5, 0.0, 0.01, -0.02, 0.03, 0.4, 0.1),
     m.Collision(0.7, 1.0, 2.0, 3),
-    m.MonitorSample(0.8, 0.2, 0.1, 0.2, True, -0.1, math.nan, False, 0.3, 0.5, True),
+    monitor_sample(0.8, s1=0.2, z1=0.1, judged=True, rhs56=0.3, fail_paper=True),
+    loss_hold(t=0.9, start_s=0.2, samples=7, watchdog_fired=True, recovery_s=0.1),
 ]
 
 

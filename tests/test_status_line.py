@@ -7,8 +7,9 @@ from cpsnav.launch import StatusLine
 
 class FakeRecorder:
     def status(self) -> dict:
-        return {"sim_time_s": 1.5, "losses": 3, "checks": 10, "violations_56": 2,
-                "violations_57": 0, "last_violation_s": 1.4, "collided": False}
+        return {"sim_time_s": 1.5, "losses": 3, "loss_holds": 2,
+                "failed": {"paper": 2, "reaching": 1, "signed": 0}, "first_fail_s": 1.4,
+                "collided": False}
 
 
 class Terminal(io.StringIO):
@@ -26,7 +27,8 @@ def test_plain_lines_when_not_a_terminal():
     assert "\r" not in text and "\033" not in text
     rows = text.splitlines()
     assert len(rows) == 3 and all(r.startswith("t   1.50/30 s") for r in rows)
-    assert "losses 3" in rows[0] and "VIOLATION at 1.40 s" in rows[0]
+    assert "losses 3" in rows[0] and "loss holds 2" in rows[0]
+    assert "failed paper 2 reaching 1 signed 0, FIRST FAILURE at 1.40 s" in rows[0]
 
 
 def test_redrawn_in_place_on_a_terminal():

@@ -18,6 +18,16 @@ def _fmt(value: Any, spec: str = "") -> str:
     return "?" if value is None else format(value, spec)
 
 
+def _monitor_line(mon: dict) -> str:
+    """Loss holds, and per check how many failed and the shortest first failure."""
+    failed = mon.get("failed") or {}
+    first = mon.get("shortest_first_fail_s") or {}
+    checks = ", ".join(f"{c} {_fmt(n)}" + (f" (first after {first[c]:.2f} s)"
+                                           if first.get(c) is not None else "")
+                       for c, n in failed.items())
+    return f"monitor: {_fmt(mon.get('loss_hold_count'))} loss holds; failed: {checks or '?'}"
+
+
 def format_summary(summary: dict, out_dir: Path) -> str:
     """The few lines `cpsnav run` prints at the end (missing fields show as `?`)."""
     mon = summary.get("monitor") or {}
@@ -27,8 +37,7 @@ def format_summary(summary: dict, out_dir: Path) -> str:
         + f", collided {summary.get('collided')}"
         + f", min clearance {_fmt(summary.get('min_clearance_m'), '.3f')} m"
         + f", real-time factor {_fmt(summary.get('real_time_factor'), '.2f')}",
-        f"monitor: {_fmt(mon.get('holds'))} holds, violations (56) "
-        f"{_fmt(mon.get('violations_56'))}, (57) {_fmt(mon.get('violations_57'))}",
+        _monitor_line(mon),
     ]
     for name, link in (summary.get("links") or {}).items():
         lines.append(

@@ -82,7 +82,8 @@ class _Resolved:
 
     def context(self, name: str) -> NodeContext:
         return NodeContext(name, self.graph.nodes[name].rate_hz, self.config,
-                           self.params[name], self.graph.receivers(name))
+                           self.params[name], self.graph.receivers(name),
+                           self.graph.input_rates(name))
 
 
 def resolve_graph(config: ScenarioConfig, source: str = "<scenario>") -> Graph:

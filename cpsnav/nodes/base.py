@@ -21,23 +21,25 @@ import numpy as np
 
 from channel.specs import ReceiverSpec
 from cpsnav.config import ScenarioConfig
-from cpsnav.messages import Message, Truth
+from cpsnav.messages import LossHold, Message, MonitorSample, Truth
 from cpsnav.node import Delivery, Node
 
 _INFINITE_OK = {(Truth, "clearance")}  # +-inf: no obstacle in the world
+_NAN_OK = (MonitorSample, LossHold)  # nan: a value that does not apply
 
 
 @dataclass(frozen=True)
 class NodeContext:
     """What a node is built from: its name and rate in the graph, the scenario, its params
-    (the kind's `Params` model validated, or the mapping as given) and the receiver policy of
-    each of its inputs."""
+    (the kind's `Params` model validated, or the mapping as given), the receiver policy of
+    each of its inputs and the rate of the node feeding each connected input."""
 
     name: str
     rate_hz: float
     scenario: ScenarioConfig
     params: Any
     receivers: dict[str, ReceiverSpec]
+    input_rates: dict[str, float]
 
 
 def _number_ok(value: object, allow_inf: bool) -> bool:
@@ -64,6 +66,10 @@ def _infinite_ok(value: object) -> bool:
     return _number_ok(value, True)
 
 
+def _float_ok(value: object) -> bool:
+    return isinstance(value, float | np.floating) or _number_ok(value, True)  # nan too
+
+
 @functools.cache
 def _checks(cls: type) -> tuple[tuple[str, Callable[[object], bool]], ...]:
     """(field name, its check) for every field of message type `cls`, made once per type."""
@@ -74,6 +80,8 @@ def _checks(cls: type) -> tuple[tuple[str, Callable[[object], bool]], ...]:
             check = _depth_ok
         elif kind == "bool":
             check = _bool_ok
+        elif cls in _NAN_OK and kind == "float":
+            check = _float_ok
         else:
             check = _infinite_ok if (cls, f.name) in _INFINITE_OK else _finite_ok
         out.append((f.name, check))

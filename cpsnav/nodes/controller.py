@@ -4,7 +4,8 @@ State: the reference pose (x_d, y_d, theta_d) (controller.reference_start at t =
 robot.start), the latest Desired (v_d = w_d = 0 before any) and the latest Odometry
 (robot.start before any).
 Inputs: `desired` (Desired), `odom` (Odometry). Outputs at every step t: `cmd` (Command v, w)
-and `reference` (Reference: the pose at t and the (v_d, w_d) that drives it from t on).
+and `reference` (Reference: the pose at t, the (v_d, w_d) that drives it from t on, the errors
+(25) and the command of this step; the monitor looks a held command's state up by its t).
 Parameters: scenario.controller (kind or a user law, gains, rate_hz, reference_start),
 scenario.robot.start, and the receiver policy of the edge into `desired` (hold by default;
 `zero`/`hold_then_zero` stop the reference from timeout_s after the newest Desired on, e.g.
@@ -69,7 +70,8 @@ class ControllerNode(PureNode):
         vd, wd = self._speeds
         xe, ye, te = tracking_error(pose, self.reference.pose)  # (25)
         v, w = self.controller.command(xe, ye, te, vd, wd)  # (35), a baseline or a user law
+        v, w = float(v), float(w)
         return [
-            Emit("cmd", Command(t, float(v), float(w))),
-            Emit("reference", Reference(t, *self.reference.pose, vd, wd)),
+            Emit("cmd", Command(t, v, w)),
+            Emit("reference", Reference(t, *self.reference.pose, vd, wd, xe, ye, te, v, w)),
         ]

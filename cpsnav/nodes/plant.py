@@ -10,10 +10,11 @@ Step t: integrate from the previous step to t with the command in force; then th
 command of the inbox reaches the actuator (t_cmd = t) and acts from t on. The actuator holds
 it through losses (receiver `hold`, the paper's assumption); with `zero` or
 `hold_then_zero` (timeout_s 0.6: the P3-DX driver's watchdog) the command in force is zero
-from t_cmd + timeout_s on. Truth reports the pose at t and the actuator's state from t on: t_cmd (-1
-before any command), the command it holds (zero once the watchdog fired), collided and the
-clearance at t. So Truth.t == Truth.t_cmd marks the step a command arrived, and
-Truth.t > Truth.t_cmd a step during a hold.
+from t_cmd + timeout_s on. Truth reports the pose at t, the speeds applied over the step
+that ended at t, and the actuator's state from t on: t_cmd (-1 before any command), the held
+command's own stamp t_cmd_sent, the command in force (zero once the watchdog fired),
+collided and the clearance at t. So Truth.t == Truth.t_cmd marks the step a command
+arrived, and Truth.t > Truth.t_cmd a step during a hold.
 """
 
 import numpy as np
@@ -71,8 +72,9 @@ class PlantNode(PureNode):
             self.command, self.t_cmd_ns = cmd, t_ns
         v_cmd, w_cmd = self.command_at(t_ns)
         t_cmd = -1.0 if self.t_cmd_ns is None else seconds(self.t_cmd_ns)
+        t_sent = -1.0 if self.command is None else self.command.t
         clearance = self.plant.clearance  # at (s.x, s.y): computed by the plant step
-        out.append(Emit("truth", Truth(t, s.x, s.y, s.theta, s.v, s.w, t_cmd, v_cmd, w_cmd,
-                                       s.collided, clearance)))
+        out.append(Emit("truth", Truth(t, s.x, s.y, s.theta, s.v, s.w, t_cmd, t_sent, v_cmd,
+                                       w_cmd, s.collided, clearance)))
         out += [Emit("event", Collision(e.time, e.x, e.y, e.obstacle)) for e in events]
         return out

@@ -1,4 +1,4 @@
-"""Panels in the style of the paper's Fig. 18-20: trajectories, series, velocities.
+"""Panels in the style of the paper's Fig. 18-20: trajectories, series, velocities, tables.
 
 Drawn by the run report (cpsnav.record.report).
 """
@@ -55,3 +55,17 @@ def draw_velocity(ax: "plt.Axes", title: str, unit: str, desired: Series, comman
     ax.plot(*achieved, label="achieved (plant)", alpha=0.8)
     ax.set(xlabel="t [s]", ylabel=unit, title=title)
     ax.legend(fontsize=8)
+
+
+def draw_table(ax: "plt.Axes", header: Sequence[str], rows: Sequence[Sequence[str]],
+               title: str) -> None:
+    """A table of text cells, or a note when it has no rows."""
+    ax.axis("off")
+    ax.set_title(title)
+    if not rows:
+        ax.text(0.5, 0.5, "none", transform=ax.transAxes, ha="center")
+        return
+    table = ax.table(cellText=rows, colLabels=header, loc="upper center", cellLoc="center")
+    table.auto_set_font_size(False)
+    table.set_fontsize(8)
+    table.auto_set_column_width(list(range(len(header))))

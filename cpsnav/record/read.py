@@ -20,7 +20,7 @@ from mcap.stream_reader import StreamReader
 
 from cpsnav.config import ScenarioConfig
 from cpsnav.errors import RecordingError
-from cpsnav.record.recorder import RUN_METADATA, SUMMARY_NAME, VIOLATIONS_TOPIC
+from cpsnav.record.recorder import RUN_METADATA, SUMMARY_NAME
 
 MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEAD = struct.Struct("<BQ")
@@ -86,10 +86,8 @@ class Recording:
         return sorted(t for t, s in self.schemas.items() if s == schema)
 
     def of_schema(self, schema: str) -> list[dict]:
-        """The messages of every topic with `schema` (usually one; the violations topic, a
-        copy, left out), sorted by log time."""
-        rows = [row for t in self.topics_of(schema) if t != VIOLATIONS_TOPIC
-                for row in self.messages.get(t, [])]
+        """The messages of every topic with `schema` (usually one), sorted by log time."""
+        rows = [row for t in self.topics_of(schema) for row in self.messages.get(t, [])]
         return [obj for _, obj in sorted(rows, key=lambda r: r[0])]
 
     def table(self, schema: str, *names: str) -> dict[str, np.ndarray]:

@@ -6,8 +6,8 @@ Outputs: DIR/run.mcap (all topics, fates, monitor signals, the scene, run metada
 simulated time), DIR/summary.json at `finish`, `content_hash`, `status()`.
 Parameters: config.recording (depth_every_n, depth_scale, flush_s).
 
-Topics: /<node>/<port> for every emit (so /sensor/frame holds the depth images),
-/monitor/violations (the MonitorSamples that fail (56) or (57)), /channel/fates (the
+Topics: /<node>/<port> for every emit (so /sensor/frame holds the depth images, and
+/monitor/signals and /monitor/holds the monitor's samples and loss holds), /channel/fates (the
 FateRecords of the edges with a channel), /scene (the obstacles, once at t = 0). An ideal edge
 (`channel: null`) delivers every message at once, so its fates say nothing the emits do not:
 they are counted (summary.json links) and hashed like every fate, but not written to run.mcap.
@@ -29,7 +29,7 @@ from typing import Any, Literal
 from channel.records import FateRecord
 from cpsnav.atomic import write_json_atomic
 from cpsnav.config import ScenarioConfig
-from cpsnav.messages import DepthFrame, Message, MonitorSample, Pose, encode
+from cpsnav.messages import DepthFrame, Message, Pose, encode
 from cpsnav.record import mcap_out
 from cpsnav.record.hashing import ContentHash
 from cpsnav.record.summary import SummaryBuilder, check_timing
@@ -40,7 +40,6 @@ RUN_METADATA = "cpsnav.run"
 META_METADATA = "cpsnav.meta"
 SCENE_TOPIC = "/scene"
 FATES_TOPIC = "/channel/fates"
-VIOLATIONS_TOPIC = "/monitor/violations"  # a copy of the failing monitor samples
 _clock = time.monotonic
 
 
@@ -186,10 +185,7 @@ class Recorder:
             data = mcap_out.to_json(mcap_out.pose_in_frame(t_ns, msg))
         else:
             data = mcap_out.message_data(msg)
-        out = self._out
-        out.write(self._channel(node, port, msg), t_ns, data, seq)
-        if isinstance(msg, MonitorSample) and not (msg.ok56 and msg.ok57):
-            out.write(out.channel(VIOLATIONS_TOPIC, _schema(msg)), t_ns, data, seq)
+        self._out.write(self._channel(node, port, msg), t_ns, data, seq)
 
     def _channel(self, node: str, port: str, msg: Message) -> int:
         """The channel of /<node>/<port> (registered with the schema of `msg` on first use)."""

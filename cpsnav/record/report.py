@@ -3,9 +3,11 @@
 Input: DIR/run.mcap (finished or cut short) and DIR/summary.json when there is one. Output:
 PNGs in DIR/report/: (a) trajectories commanded (controller reference) and achieved (ground
 truth) with the obstacles, (b) errors (25) of truth against reference at the controller
-steps, (c) surfaces (28), (d) v and (e) w desired, commanded and achieved, (f) e1 against the
-right-hand side of (56), (g) e2 - e1 against the right-hand side of (57), with the holds that
-lost a command shaded and failing checks marked; plus overview.png with every panel.
+steps, (c) surfaces (28), (d) v and (e) w desired, commanded and achieved, then over the
+loss holds only (shaded), as in Fig. 20: (f) e1 against the right-hand side of (56), (g)
+e2 - e1 against the right-hand side of (57), (h) the margins of the three checks; (i) z1's
+rate against (42)'s -w_d z1 at every plant step; (j) a table of the loss holds; plus
+overview.png with every panel.
 """
 
 from collections.abc import Callable
@@ -14,11 +16,16 @@ from pathlib import Path
 import numpy as np
 
 from cpsnav.control.smc import surfaces
+from cpsnav.loss_holds import CHECKS
 from cpsnav.plotting import plt, save_figure
-from cpsnav.record.panels import draw_series, draw_trajectories, draw_velocity
+from cpsnav.record.monitor_summary import hold_record
+from cpsnav.record.panels import draw_series, draw_table, draw_trajectories, draw_velocity
 from cpsnav.record.read import Recording, read_run, summary_of
 from cpsnav.record.recorder import MCAP_NAME
-from cpsnav.record.summary import hold_intervals, tracking_errors
+from cpsnav.record.summary import tracking_errors
+
+_SIGNALS = ("t", "loss", "void", "e1", "rhs56", "lhs57", "rhs57", "z1_rate", "z1_rate_42",
+            *(f"margin_{c}" for c in CHECKS))
 
 
 class RunData:
@@ -30,8 +37,9 @@ class RunData:
         self.ref = rec.table("cpsnav.Reference", "t", "x_d", "y_d", "theta_d", "v_d", "w_d")
         self.desired = rec.table("cpsnav.Desired", "t", "v_d", "w_d")
         self.cmd = rec.table("cpsnav.Command", "t", "v", "w")
-        self.mon = rec.table("cpsnav.MonitorSample", "t", "e1", "rhs56", "lhs57", "rhs57",
-                             "ok56", "ok57")
+        self.mon = rec.table("cpsnav.MonitorSample", *_SIGNALS)
+        self.holds = sorted((hold_record(h) for h in rec.of_schema("cpsnav.LossHold")),
+                            key=lambda h: h["start_s"])
         self.collisions = [(c["x"], c["y"]) for c in rec.of_schema("cpsnav.Collision")]
         tr, rf = self.truth, self.ref
         errors = tracking_errors(list(zip(tr["t"], tr["x"], tr["y"], tr["theta"], strict=True)),
@@ -41,29 +49,55 @@ class RunData:
         self.err = dict(zip(("t", "xe", "ye", "te"), cols, strict=True))
         s = np.array([surfaces(*e[1:]) for e in errors], dtype=float).reshape(-1, 2).T
         self.s1, self.s2 = s
-        end = float(tr["t"][-1]) if len(tr["t"]) else 0.0
-        self.holds = hold_intervals(list(zip(tr["t"], tr["t_cmd"], strict=True)), end,
-                                    1.0 / self.config.controller.rate_hz)
+
+    def in_loss_holds(self, name: str) -> np.ndarray:
+        """Column `name` of the monitor's samples, nan outside the loss holds' judged steps
+        (so a line breaks between holds)."""
+        m = self.mon
+        keep = (m["loss"] == 1) & (m["void"] == 0)
+        return np.where(keep, m[name], np.nan)
 
 
 def _shade_holds(ax, data: RunData) -> None:
-    for i, (a, b) in enumerate(data.holds):
-        ax.axvspan(a, b, color="tab:orange", alpha=0.2, lw=0,
-                   label="hold (command lost)" if i == 0 else None)
+    for i, h in enumerate(data.holds):
+        ax.axvspan(h["start_s"], h["start_s"] + h["length_s"], color="tab:orange", alpha=0.2,
+                   lw=0, label="loss hold" if i == 0 else None)
 
 
-def _bound(ax, data: RunData, lhs: str, rhs: str, ok: str, labels: tuple[str, str],
-           title: str) -> None:
-    m = data.mon
-    ax.plot(m["t"], m[lhs], ".", ms=2, label=labels[0])
-    ax.plot(m["t"], m[rhs], ".", ms=2, label=labels[1])
-    bad = m[ok] == 0
-    if bad.any():
-        ax.plot(m["t"][bad], m[lhs][bad], "x", color="tab:red", ms=3, mew=0.6,
-                label=f"violated ({int(bad.sum())} checks)")
+def _over_holds(ax, data: RunData, series: list[tuple[str, str]], title: str) -> None:
+    """Monitor columns as lines over the loss holds only, the holds shaded."""
+    for name, label in series:
+        ax.plot(data.mon["t"], data.in_loss_holds(name), lw=1, label=label)
     _shade_holds(ax, data)
+    if not data.holds:
+        ax.text(0.5, 0.5, "no loss hold", transform=ax.transAxes, ha="center")
     ax.set(xlabel="t [s]", title=title)
     ax.legend(fontsize=8)
+
+
+def _margins(ax, data: RunData) -> None:
+    _over_holds(ax, data, [(f"margin_{c}", c) for c in CHECKS],
+                "(h) margins rhs - lhs over loss holds (< 0: failing)")
+    ax.axhline(0.0, color="0.3", lw=0.8)
+    ax.set_yscale("symlog", linthresh=1e-3)
+
+
+def _fmt(value, spec: str = ".2f") -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def hold_table(holds: list[dict]) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of the loss-hold table: per check, first failure / smallest margin."""
+    header = ["t_cmd [s]", "length [s]", "watchdog", *(f"{c} fail / margin" for c in CHECKS),
+              "peak |s1|, |s2|", "recovery [s]"]
+    rows = []
+    for h in holds:
+        checks = [f"{_fmt(h['checks'][c]['first_fail_s'])} / "
+                  f"{_fmt(h['checks'][c]['min_margin'], '.3g')}" for c in CHECKS]
+        rows.append([_fmt(h["t_cmd_s"]), _fmt(h["length_s"]),
+                     _fmt(h["watchdog_s"]) if h["watchdog_fired"] else "no", *checks,
+                     f"{h['peak_abs_s1']:.3g}, {h['peak_abs_s2']:.3g}", _fmt(h["recovery_s"])])
+    return header, rows
 
 
 def _panels(data: RunData) -> dict[str, Callable]:
@@ -83,13 +117,18 @@ def _panels(data: RunData) -> dict[str, Callable]:
         "e_angular_velocity": lambda ax: draw_velocity(
             ax, "(e) angular velocity", "rad/s", (des["t"], des["w_d"]), (cmd["t"], cmd["w"]),
             (tr["t"], tr["w"])),
-        "f_bound_56": lambda ax: _bound(
-            ax, data, "e1", "rhs56", "ok56",
-            (r"$e_1(\Delta t)$", "rhs of (56)"), r"(f) bound on $e_1(\Delta t)$"),
-        "g_bound_57": lambda ax: _bound(
-            ax, data, "lhs57", "rhs57", "ok57",
-            (r"$e_2(\Delta t) - e_1(\Delta t)$", "rhs of (57)"),
-            r"(g) bound on $e_2(\Delta t) - e_1(\Delta t)$"),
+        "f_bound_56": lambda ax: _over_holds(
+            ax, data, [("e1", r"$e_1(\Delta t)$"), ("rhs56", "rhs of (56)")],
+            r"(f) bound on $e_1(\Delta t)$ over loss holds"),
+        "g_bound_57": lambda ax: _over_holds(
+            ax, data, [("lhs57", r"$e_2(\Delta t) - e_1(\Delta t)$"), ("rhs57", "rhs of (57)")],
+            r"(g) bound on $e_2(\Delta t) - e_1(\Delta t)$ over loss holds"),
+        "h_margins": lambda ax: _margins(ax, data),
+        "i_z1_rate": lambda ax: draw_series(
+            ax, data.mon["t"], [(data.mon["z1_rate"], r"$\dot z_1$ (26)"),
+                                (data.mon["z1_rate_42"], r"$-\omega_d z_1$ (42)")],
+            r"(i) $z_1$ (37): its rate against (42) on $s_1 = s_2 = 0$", "1/s"),
+        "j_loss_holds": lambda ax: draw_table(ax, *hold_table(data.holds), "(j) loss holds"),
     }
 
 
@@ -117,10 +156,11 @@ def write_report(run_dir: str | Path, out_dir: str | Path | None = None) -> list
         fig, ax = plt.subplots(figsize=(6.5, 4.5))
         draw(ax)
         paths.append(save_figure(fig, out / f"{name}.png"))
-    fig, axes = plt.subplots(2, 4, figsize=(22, 9), layout="constrained")
-    for ax, draw in zip(axes.flat, panels.values(), strict=False):
-        draw(ax)
-    axes.flat[-1].axis("off")
+    fig = plt.figure(figsize=(22, 14), layout="constrained")
+    grid = fig.add_gridspec(3, 4)
+    cells = [grid[i // 4, i % 4] for i in range(9)] + [grid[2, 1:]]
+    for cell, draw in zip(cells, panels.values(), strict=True):
+        draw(fig.add_subplot(cell))
     fig.suptitle(_title(data, summary_of(run_dir), rec.complete))
     paths.append(save_figure(fig, out / "overview.png"))
     return paths

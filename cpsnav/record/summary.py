@@ -1,6 +1,7 @@
 """summary.json of a run, built from the recorded stream.
 
-Inputs: every emitted message (by type: Truth, Reference, Collision, MonitorSample) and every
+Inputs: every emitted message (by type: Truth, Reference, Collision, MonitorSample, LossHold)
+and every
 edge decision (FateRecord). Output: the summary dict with the fields of issue 4. Everything is
 kept until `build()` and sorted by simulated time (links by seq) there, because the order in
 which a bus reports messages differs between buses; so the summary depends on the content
@@ -13,14 +14,8 @@ Definitions:
 - tracking: RMS of the errors (25) of the Truth pose against the controller's Reference at
   each Reference time (both are emitted at the controller's step time; if the plant has no
   step then, the latest Truth before it).
-- monitor.holds: hold intervals of the actuator (from one delivered command, Truth.t_cmd, to
-  the next) longer than 1.5 controller periods, i.e. at least one command lost: one period is
-  the normal gap, a lost command makes it about two; the half period absorbs delay jitter.
-- monitor.checks: MonitorSample count; violations_56 / violations_57: samples failing (56) /
-  (57). The monitor checks every plant step with a held command, also inside the normal gap
-  between two commands, where both sides of (56)-(57) are near zero and either may win;
-  violations_56_in_losses / violations_57_in_losses count only the samples inside the holds
-  above (a command lost).
+- monitor: the loss holds' verdicts, the theorems and the normal-gap diagnostics, from the
+  monitor's LossHold records and MonitorSamples (cpsnav.record.monitor_summary).
 """
 
 import bisect
@@ -32,26 +27,15 @@ from typing import Any
 from channel.records import RATE_STATE, FateRecord, LinkCounters
 from cpsnav.config import ScenarioConfig
 from cpsnav.control.tracking import tracking_error
-from cpsnav.messages import Collision, Message, MonitorSample, Reference, Truth
+from cpsnav.loss_holds import CHECKS
+from cpsnav.messages import Collision, LossHold, Message, MonitorSample, Reference, Truth
+from cpsnav.record.monitor_summary import monitor_summary
 
-HOLD_PERIODS = 1.5  # a hold longer than this many controller periods lost a command
 LINK_FIELDS = ("sent", "delivered", "dropped", "late", "loss_rate", "max_burst")
 TIMING_KEYS = ("mode", "transport", "sim_time_s", "wall_time_s")
 SUMMARY_KEYS = ("seed", "mode", "transport", "sim_time_s", "wall_time_s", "real_time_factor",
                 "status", "error", "collided", "collisions", "min_clearance_m",
                 "distance_travelled_m", "links", "monitor", "tracking", "content_hash")
-
-
-def hold_intervals(t_cmds: list[tuple[float, float]], end_s: float,
-                   period_s: float) -> list[tuple[float, float]]:
-    """(start, end) of every hold longer than HOLD_PERIODS * period_s.
-
-    `t_cmds`: (t, t_cmd) of the Truth samples sorted by t; t_cmd < 0 means no command yet.
-    A hold runs from a command's arrival to the next arrival (or to `end_s`)."""
-    arrivals = sorted({c for _, c in t_cmds if c >= 0})
-    ends = [*arrivals[1:], end_s][:len(arrivals)]
-    return [(a, b) for a, b in zip(arrivals, ends, strict=True)
-            if b - a > HOLD_PERIODS * period_s]
 
 
 def tracking_errors(truth: list[tuple[float, float, float, float]],
@@ -86,12 +70,13 @@ class SummaryBuilder:
     reference: list[Reference] = field(default_factory=list)
     collisions: list[Collision] = field(default_factory=list)
     samples: list[MonitorSample] = field(default_factory=list)
+    holds: list[LossHold] = field(default_factory=list)
     fates: list[FateRecord] = field(default_factory=list)
     t_max_ns: int = 0
     losses: int = 0
-    violations_56: int = 0
-    violations_57: int = 0
-    last_violation_s: float | None = None
+    loss_holds: set[float] = field(default_factory=set)  # start_s of the loss holds so far
+    failed: dict[str, set[float]] = field(default_factory=lambda: {c: set() for c in CHECKS})
+    first_fail_s: float | None = None
 
     def add_emit(self, t_ns: int, msg: Message) -> None:
         self.t_max_ns = max(self.t_max_ns, t_ns)
@@ -103,24 +88,32 @@ class SummaryBuilder:
             self.collisions.append(msg)
         elif isinstance(msg, MonitorSample):
             self.samples.append(msg)
-            self.violations_56 += not msg.ok56
-            self.violations_57 += not msg.ok57
-            if not (msg.ok56 and msg.ok57):
-                self.last_violation_s = msg.t
+            if msg.loss:
+                self._tally_live(msg)
+        elif isinstance(msg, LossHold):
+            self.holds.append(msg)
+
+    def _tally_live(self, msg: MonitorSample) -> None:
+        self.loss_holds.add(msg.hold_start_s)
+        for check in CHECKS:
+            if getattr(msg, f"fail_{check}"):
+                self.failed[check].add(msg.hold_start_s)
+                if self.first_fail_s is None:
+                    self.first_fail_s = msg.t
 
     def add_fate(self, record: FateRecord) -> None:
         self.fates.append(record)
         self.losses += not record.delivered and record.state != RATE_STATE
 
     def status(self) -> dict[str, Any]:
-        """What the live status line shows: sim time, losses, monitor state so far."""
+        """What the live status line shows: sim time, losses, the loss holds so far and how
+        many of them failed each check, the first failure's time, collided."""
         return {
             "sim_time_s": self.t_max_ns / 1e9,
             "losses": self.losses,
-            "checks": len(self.samples),
-            "violations_56": self.violations_56,
-            "violations_57": self.violations_57,
-            "last_violation_s": self.last_violation_s,
+            "loss_holds": len(self.loss_holds),
+            "failed": {c: len(starts) for c, starts in self.failed.items()},
+            "first_fail_s": self.first_fail_s,
             "collided": bool(self.collisions),
         }
 
@@ -142,10 +135,6 @@ class SummaryBuilder:
         distance = sum(math.hypot(b.x - a.x, b.y - a.y) for a, b in itertools.pairwise(truth))
         errors = tracking_errors([(m.t, m.x, m.y, m.theta) for m in truth],
                                  [(m.t, m.x_d, m.y_d, m.theta_d) for m in reference])
-        end_s = truth[-1].t if truth else 0.0
-        holds = hold_intervals([(m.t, m.t_cmd) for m in truth], end_s,
-                               1.0 / config.controller.rate_hz)
-        in_losses = [s for s in self.samples if any(a < s.t <= b for a, b in holds)]
         summary = {
             "seed": config.run.seed,
             "mode": timing["mode"],
@@ -161,14 +150,7 @@ class SummaryBuilder:
             "min_clearance_m": _finite_or_none(clearance),
             "distance_travelled_m": distance,
             "links": self.links(),
-            "monitor": {
-                "holds": len(holds),
-                "checks": len(self.samples),
-                "violations_56": self.violations_56,
-                "violations_57": self.violations_57,
-                "violations_56_in_losses": sum(not s.ok56 for s in in_losses),
-                "violations_57_in_losses": sum(not s.ok57 for s in in_losses),
-            },
+            "monitor": monitor_summary(config.monitor, self.holds, self.samples),
             "tracking": {f"rms_{k}": _rms([e[i] for e in errors])
                          for i, k in enumerate(("xe", "ye", "te"), start=1)},
             "content_hash": content_hash,
