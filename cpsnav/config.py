@@ -148,6 +148,11 @@ class GuidanceConfig(Strict):
     roi_width_fraction: Annotated[float, Field(gt=0, le=1)] = 0.8  # centre part of lower half
     centroid_scale: PositiveFloat = 1.0  # x_c in units of the ROI half-width
     center_window_px: Annotated[int, Field(ge=1)] = 5  # window for the centre depth
+    # Ours, not the paper's: the input of (4). "obstacle": the speed_percentile-th percentile
+    # of the depths of all obstacle pixels of the ROI (the nearest part of the obstacle sets
+    # the speed); "centre": the paper's image-centre depth (the centre window's median).
+    speed_input: Literal["obstacle", "centre"] = "obstacle"
+    speed_percentile: Annotated[float, Field(gt=0, le=100)] = 10.0  # ours, for "obstacle"
     passage_margin_m: NonNegFloat = 0.1
     tie_break_turn: Literal["left", "right"] = "left"  # sgn(0) in (2): obstacle dead centre
     rate_hz: PositiveFloat = 30.0

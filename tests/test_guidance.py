@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
+from pydantic import ValidationError
 
 from cpsnav.config import Box, GuidanceConfig, RobotConfig, SensorConfig
 from cpsnav.errors import ConfigError
@@ -68,7 +69,7 @@ def test_facing_an_obstacle_uses_law_2_and_slows_down(cam, guide, side, turn):
     assert_allclose(out.w_d, GCFG.kappa1 * (math.copysign(1, out.x_c) - math.tanh(out.x_c)))
     # The centre depth is the face's depth as the Kinect reports it (camera z, not range).
     assert_allclose(out.centre_depth, 0.52, atol=0.01)
-    assert out.v_d == fuzzy_speed(out.centre_depth) < fuzzy_speed(3.0)
+    assert out.v_d == fuzzy_speed(out.speed_depth) < fuzzy_speed(3.0)
 
 
 @pytest.mark.parametrize(("gap", "ok"), [(0.40, True), (0.25, False)])
@@ -129,6 +130,76 @@ def test_pure_and_checks_the_frame_shape(cam, guide):
         guide.step(depth[:-1])
     with pytest.raises(ConfigError, match="center_window_px"):
         Guidance(GuidanceConfig(center_window_px=300), cam, WIDTH)
+
+
+# --- the input of (4): the paper's centre depth, or (ours) a low percentile of the obstacle ---
+
+CENTRE = GuidanceConfig(speed_input="centre")
+
+
+@pytest.mark.parametrize("obstacles", [
+    [Box(center=(0.75, 0.15), size=(0.3, 0.2))],  # passage: no obstacle at the centre
+    [Box(center=(FACE_X + 0.1, 0.05), size=(0.2, 0.3))],  # facing
+])
+def test_centre_input_is_the_papers_centre_depth(cam, obstacles):
+    out = Guidance(CENTRE, cam, WIDTH).step(frame(cam, obstacles))
+    assert out.obstacle_pixels > 0
+    if out.facing_obstacle:
+        assert out.speed_depth == out.centre_depth and out.v_d == fuzzy_speed(out.centre_depth)
+    else:
+        assert out.speed_depth == 3.0 and out.v_d == fuzzy_speed(3.0)
+
+
+@pytest.mark.parametrize("speed_input", ["obstacle", "centre"])
+def test_open_space_speed_input_is_the_top_of_the_range(cam, speed_input):
+    guide = Guidance(GuidanceConfig(speed_input=speed_input), cam, WIDTH)
+    out = guide.step(frame(cam, []))
+    assert out.speed_depth == 3.0 and out.v_d == fuzzy_speed(3.0)
+
+
+@pytest.mark.parametrize("percentile", [10.0, 50.0, 100.0])
+def test_obstacle_input_is_a_low_percentile_of_the_obstacle_depths(percentile):
+    # The shallow mount: the ROI's top rows see floor beyond max_range, so every valid depth
+    # there is an obstacle and a block of depths 0.8-2.6 m is exactly the mask.
+    cam = DepthCamera(SensorConfig(tilt_deg=3.0))
+    guide = Guidance(GuidanceConfig(speed_percentile=percentile), cam, WIDTH)
+    rows = slice(guide.roi.top, guide.roi.top + 6)
+    cols = slice(guide.roi.left + 100, guide.roi.left + 180)
+    assert (guide._floor_beyond[:6, 100:180] > 0).all()
+    depth = np.zeros(cam.shape, np.float32)
+    depth[rows, cols] = np.linspace(0.8, 2.6, 6 * 80, dtype=np.float32).reshape(6, 80)
+    out = guide.step(depth)
+    expected = float(np.percentile(depth[rows, cols], percentile, method="lower"))
+    assert out.obstacle_pixels == 6 * 80
+    assert out.speed_depth == expected and out.v_d == fuzzy_speed(expected)
+
+
+@pytest.mark.parametrize("obstacles", [
+    [Box(center=(0.75, 0.15), size=(0.3, 0.2))],
+    [Box(center=(0.62, -0.1), size=(0.2, 0.3))],
+])
+def test_obstacle_input_on_rendered_frames(cam, guide, obstacles):
+    depth = frame(cam, obstacles)
+    roi = depth[guide.roi.slices]
+    mask = obstacle_mask(roi, guide._ground, guide._floor_beyond, GCFG.ground_threshold_m)
+    expected = float(np.percentile(roi[mask > 0], GCFG.speed_percentile, method="lower"))
+    out = guide.step(depth)
+    assert out.speed_depth == expected and out.v_d == fuzzy_speed(expected)
+    assert out.v_d < fuzzy_speed(3.0)  # the obstacle slows the robot, at the centre or not
+    mm = to_millimetres(depth)
+    assert guide.step_mm(mm) == guide.step(from_millimetres(mm))  # the same on millimetres
+
+
+@pytest.mark.parametrize("value", [0.0, -5.0, 100.5, math.nan, math.inf])
+def test_speed_percentile_must_be_in_0_100(value):
+    with pytest.raises(ValidationError, match="speed_percentile"):
+        GuidanceConfig(speed_percentile=value)
+
+
+def test_speed_input_is_obstacle_or_centre():
+    assert GuidanceConfig().speed_input == "obstacle"
+    with pytest.raises(ValidationError, match="speed_input"):
+        GuidanceConfig(speed_input="nearest")
 
 
 def test_laws_by_hand():

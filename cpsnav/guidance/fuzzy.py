@@ -1,7 +1,9 @@
 """Fuzzy linear-velocity guidance (4), Section III C, with the shapes of NOTES.md.
 
-State: none. Input: the depth at the image centre (metres, as the Kinect reports it: z along
-the optical axis, not the range; open space is passed as INPUT_MAX). Output: v_d (m/s).
+State: none. Input: a depth (metres, as the Kinect reports it: z along the optical axis, not
+the range): by guidance.speed_input, a low percentile of the ROI's obstacle depths (ours, the
+default) or the paper's depth at the image centre; open space is passed as INPUT_MAX. Output:
+v_d (m/s).
 Parameters (fixed by the paper's Tables I-II and its 0.212 m/s example):
 - inputs: Near (0, 0.75, 1.5) with a shoulder below 0.75, Closer (0.75, 1.5, 2.25),
   Far (1.5, 2.25, 3.0) with a shoulder above 2.25, so every depth fires a rule;
@@ -64,5 +66,5 @@ def fuzzy_speed_array(depth_m: np.ndarray) -> np.ndarray:
 
 
 def fuzzy_speed(depth_m: float) -> float:
-    """Desired linear velocity v_d (m/s) for the centre depth (metres), (4)."""
+    """Desired linear velocity v_d (m/s) for the input depth (metres), (4)."""
     return float(fuzzy_speed_array(np.array([depth_m], dtype=float))[0])

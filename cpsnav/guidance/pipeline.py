@@ -5,22 +5,28 @@ Input: a depth frame of the camera (z along the optical axis, 0 = invalid): floa
 (`step`) or the sensor's uint16 millimetres (`step_mm`, the same result as `step` on
 `from_millimetres` of it, bit for bit).
 Output: GuidanceOutput with v_d (m/s), w_d (rad/s, > 0 turns left) and the intermediate
-values: x_c, the facing-obstacle flag, the centre depth, the passage test.
+values: x_c, the facing-obstacle flag, the centre depth, the input of (4), the passage test.
 Parameters: GuidanceConfig; the camera (ground map, intrinsics); the robot width.
 
 Steps: ground subtraction and threshold segmentation in the ROI (centre part of the lower
 half; a valid depth where the floor lies beyond max_range is an obstacle too); x_c by (11);
 facing test: median depth of the obstacle mask over a window at the ROI centre (> 0: obstacle
 there) -> (2); otherwise the passage test on the ROI centre row: free width >= robot width +
-margin -> (3), else (2). No obstacle pixel -> w_d = 0. v_d by (4) from the centre depth (as
-reported: camera z), or the top of the fuzzy input range in open space.
+margin -> (3), else (2). No obstacle pixel -> w_d = 0. v_d by (4) from a depth (as reported:
+camera z) chosen by guidance.speed_input: "obstacle" (ours, the default): the speed_percentile-th
+percentile (np.percentile, method "lower": a depth some pixel reported) of the depths of all
+obstacle pixels of the ROI; "centre" (the paper's): the centre depth of the facing test, the top
+of the fuzzy input range when that finds no obstacle. Open space: the top of the input range.
 On millimetres, the mask comes from the readings (segmentation.py) and only an ROI holding an
 obstacle pixel is converted to metres.
 
 Reach with the default mount (0.45 m, tilt 30 deg): the ROI's top row meets the floor 0.75 m
 ahead, so a face enters the ROI at about 0.70 m (with the 5 cm threshold); the centre row
 meets the floor 0.42 m ahead, and the facing test fires only for a face 0.36-0.38 m ahead
-(nearer than that the Kinect reports 0: below min_range).
+(nearer than that the Kinect reports 0: below min_range). The "obstacle" input (10th
+percentile) is about 1.17 d for a face d ahead: 0.82 m as the face enters the ROI, and in the
+Near shoulder of (4) (z <= 0.75 m: v_d = fuzzy_speed(0.75) = 0.049 m/s) once it is nearer than
+0.64 m; so with an obstacle in the ROI v_d stays within 0.049-0.061 m/s.
 """
 
 from dataclasses import dataclass
@@ -52,6 +58,7 @@ class GuidanceOutput:
     x_c: float  # centroid (11), ROI half-widths; > 0: obstacle mass to the right; 0 if none
     facing_obstacle: bool
     centre_depth: float | None  # median obstacle depth at the ROI centre; None: open space
+    speed_depth: float  # the input of (4), metres (camera z); INPUT_MAX in open space
     passage_ok: bool | None  # None when not tested (facing an obstacle, or no obstacle)
     gap_width_m: float | None  # free width at the ROI centre row (inf: unbounded)
     obstacle_pixels: int
@@ -88,10 +95,10 @@ class Guidance:
         self._window = (slice(r - (k - 1) // 2, r + k // 2 + 1), slice(c - (k - 1) // 2,
                                                                         c + k // 2 + 1))
         self._tie = 1.0 if config.tie_break_turn == "left" else -1.0
-        self._v_open = fuzzy_speed(INPUT_MAX)  # (4) in open space
         self._open = GuidanceOutput(
-            v_d=self._v_open, w_d=0.0, x_c=0.0, facing_obstacle=False, centre_depth=None,
-            passage_ok=None, gap_width_m=None, obstacle_pixels=0, law="none",
+            v_d=fuzzy_speed(INPUT_MAX), w_d=0.0, x_c=0.0, facing_obstacle=False,  # (4)
+            centre_depth=None, speed_depth=INPUT_MAX, passage_ok=None, gap_width_m=None,
+            obstacle_pixels=0, law="none",
         )
 
     def step(self, depth: np.ndarray) -> GuidanceOutput:
@@ -122,18 +129,27 @@ class Guidance:
         x_c = weighted_centroid(roi, mask, cfg.centroid_scale)
         window = np.where(mask[self._window] > 0, roi[self._window], 0.0)
         centre_depth = float(np.median(window))
+        speed_depth = self._speed_depth(roi, mask, centre_depth)
+        v_d = fuzzy_speed(speed_depth)  # (4)
         if centre_depth > 0:  # facing an obstacle (Fig. 6a)
             return GuidanceOutput(
-                v_d=fuzzy_speed(centre_depth), w_d=facing_law(x_c, cfg.kappa1, self._tie),
-                x_c=x_c, facing_obstacle=True, centre_depth=centre_depth, passage_ok=None,
-                gap_width_m=None, obstacle_pixels=pixels, law="facing",
+                v_d=v_d, w_d=facing_law(x_c, cfg.kappa1, self._tie), x_c=x_c,
+                facing_obstacle=True, centre_depth=centre_depth, speed_depth=speed_depth,
+                passage_ok=None, gap_width_m=None, obstacle_pixels=pixels, law="facing",
             )
         r, c = self.roi.centre
         gap = free_gap_width(mask[r], roi[r], c, self.roi.left, cam.fx, cam.cx)
         ok = gap >= self.required_width
         w_d = open_law(x_c, cfg.kappa2) if ok else facing_law(x_c, cfg.kappa1, self._tie)
         return GuidanceOutput(
-            v_d=self._v_open, w_d=w_d, x_c=x_c, facing_obstacle=False,
-            centre_depth=None, passage_ok=ok, gap_width_m=gap, obstacle_pixels=pixels,
+            v_d=v_d, w_d=w_d, x_c=x_c, facing_obstacle=False, centre_depth=None,
+            speed_depth=speed_depth, passage_ok=ok, gap_width_m=gap, obstacle_pixels=pixels,
             law="passage" if ok else "narrow",
         )
+
+    def _speed_depth(self, roi: np.ndarray, mask: np.ndarray, centre_depth: float) -> float:
+        """The input of (4): see guidance.speed_input (the mask holds an obstacle pixel)."""
+        if self.config.speed_input == "centre":
+            return centre_depth if centre_depth > 0 else INPUT_MAX
+        depths = roi[mask > 0]  # ours: the nearest part of the obstacle sets the speed
+        return float(np.percentile(depths, self.config.speed_percentile, method="lower"))
