@@ -19,18 +19,21 @@ from cpsnav.record.read import read_run
 ROOT = Path(__file__).resolve().parents[1]
 CMD = "controller.cmd->plant.cmd"
 
-# content_hash of every scenario of configs/ before issue 9 (main at ed2e7d8, in-process,
-# lockstep, as the files give them); the change of layout must not change a single one.
+# content_hash of every scenario of configs/ (in-process, lockstep, as the files give them).
+# Issue 9's change of layout changed none. Issue 10 changed all: Truth carries the held
+# command's stamp, Reference the controller's errors and command, the monitor emits every
+# plant step and a LossHold per loss hold; and the fuzzy speed's input (guidance.speed_input)
+# changed the courses of fig18-21 and two_obstacles.
 PINNED = {
-    "fig18_no_loss": "950230f67416899e2fe3658d4afbbf01e13291477619899a334e810472c95b48",
-    "fig19_random_loss": "7a4b7ce9f28f1b77013f974b19bb25094068deee5e6c2c7e8a4a156d07bef225",
-    "fig20_burst_loss": "103d9a6c22d8fd8e901ee431b3ef1307ea3637a22f4a5adde4488f247904c3db",
-    "fig21_comparison": "52ae17e6f897b65940ac784e50b4b9a496e2e3875cd8e1d622b0d9b1c896dcc6",
-    "section7_setpoint": "39d656e135aa151065e15f3a6d31a7267b0867c3a03a136f0d73249f948d9e93",
-    "section7_line": "4d62b76d56317479312d5539245b379bcdac05c75a818e7db820ec01ec9e50fa",
-    "section7_circle": "2654fa6ebfc6e389d0582e1dad0d2aa909bf08c12f9ad5bddc8e7fabcd52b565",
-    "section7_random": "e587e26e2b00ccb09cc499616e33ca3f77a9fa156fa8b686b84a732f0731036b",
-    "two_obstacles": "ebda883a9f9ba83ea39ed2af7817ace015d1940b42f0c4ff6aa41bc5f2976b48",
+    "fig18_no_loss": "2068cd07226f1610c5506ed1acb26c7eed3ff705aa90c38dbe2c1aeadfec5959",
+    "fig19_random_loss": "c4c9319eeb7f32c50459fa0b1a866455e0748611879814a1e708cf05bd7067b1",
+    "fig20_burst_loss": "7dfc7b8656d918b756d9ba376883d7b1a560bc424db82da89de16b96028822f9",
+    "fig21_comparison": "e14e068c1fd1b2b776dcc37e966dc4e608505348047efe74d080650ee78f9120",
+    "section7_circle": "f14790548bd6af6acfd2b41b773f616c3e4a68325b5cd62606198bfd98ae747e",
+    "section7_line": "a5d032a6f578861e90e70d0df43ee980bdfe988eb8c8b9be435b1c8ee15914c2",
+    "section7_random": "8832ba33ea5c6934b7619e5ffe6f31ea9d83e25fab5791357b09d42f971563c7",
+    "section7_setpoint": "008edc6e3d4165e7f75697fad79a8349c2554553ea34dfdc8d211aaa409fc008",
+    "two_obstacles": "03a3d8db93218e5f9a4c318e057a702dbc3f1427e6a2a8ab122c5a015fdc2680",
 }
 
 
