@@ -4,7 +4,7 @@
 # is the smoothed /guidance/desired. Run it from the project folder (the kind is imported from
 # the current directory):
 #   cpsnav run configs/examples/lowpass_filter.yaml
-# Collision-free over the 30 s (seed 1, in-process; clearance 0.110 m).
+# Collision-free over the 30 s (seed 1, in-process; clearance 0.217 m).
 name: lowpass_filter
 world:
   obstacles:

@@ -3,7 +3,7 @@
 # built as Proportional(**params). Run it from the project folder (the law is imported from
 # the current directory):
 #   cpsnav run configs/examples/proportional_law.yaml
-# Collision-free over the 30 s (seed 1, in-process; clearance 0.129 m).
+# Collision-free over the 30 s (seed 1, in-process; clearance 0.163 m).
 name: proportional_law
 world:
   obstacles:

@@ -3,7 +3,7 @@
 # with the cylinder moved 0.5 m closer along the robot's path, so that the second avoidance
 # ends by 15 s, before Fig. 20's 17-21 s burst). Both wireless links have a channel with an
 # empty loss stack: every message arrives, at once. This is the lossless reference of Fig. 20.
-# Collision-free: `cpsnav run` (seed 1) min clearance 0.116 m.
+# Collision-free: `cpsnav run` (seed 1) min clearance 0.179 m; no loss hold.
 name: fig18_no_loss
 world:
   obstacles:

@@ -3,7 +3,8 @@
 # losses with p = 0.05 on the depth frames (sensor -> guidance, 30 Hz) and on the velocity
 # commands (controller -> plant, 10 Hz). The receivers hold the last value during a loss.
 # Course: the first obstacle of configs/two_obstacles.yaml; 25 s. Collision-free with
-# `cpsnav run` with these losses, seeds 1-4 (clearance 0.115-0.14 m).
+# `cpsnav run` with these losses, seeds 1-4 (clearance 0.179-0.180 m; 9-16 loss holds, of
+# which 4-6 fail the monitor's signed check).
 name: fig19_random_loss
 world:
   obstacles:

@@ -2,11 +2,12 @@
 # (controller -> plant) during 4-6 s and 17-21 s (NOTES.md "Timing in the paper's set-up"):
 # every command sent in [4, 6) and [17, 21) is lost, the actuator holds the last delivered one
 # (the paper's assumption: receiver hold; `receiver: {kind: hold_then_zero, timeout_s: 0.6}` on
-# that edge would be the P3-DX driver's watchdog). The monitor checks (56)-(57) during each
-# hold (Fig. 20 f-g). The depth link is wireless but lossless here.
-# Course: as fig18_no_loss.yaml; the avoidance manoeuvres (about 6.4-7.3 s, 12.9-14.2 s) fall
+# that edge would be the P3-DX driver's watchdog). The monitor judges exactly two loss holds,
+# 2.1 s and 4.1 s (Fig. 20 f-g; README, "The monitor"). The depth link is wireless but
+# lossless here.
+# Course: as fig18_no_loss.yaml; the avoidance manoeuvres (about 6.4-7.4 s, 13.5-14.3 s) fall
 # outside the bursts, so each hold happens on a straight stretch. Collision-free with
-# `cpsnav run` (seed 1, both transports; clearance 0.117 m).
+# `cpsnav run` (seed 1, both transports; clearance 0.180 m).
 name: fig20_burst_loss
 world:
   obstacles:

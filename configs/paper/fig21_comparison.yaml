@@ -2,9 +2,9 @@
 # baseline controller instead of the switching SMC (35). The paper's "existing SMC [30]" is
 # unnamed; this runs Kanayama et al. 1990 (NOTES.md, cpsnav/control/kanayama.py). Its default
 # gains (K_x = 10 1/s, K_y = 64 1/m^2) oscillate at the 10 Hz command rate under the P3-DX
-# acceleration limits and hit the cylinder at 26 s; these gains are ours: K_x = 1 1/s,
+# acceleration limits and hit the box at 6.1 s; these gains are ours: K_x = 1 1/s,
 # K_y = 9 1/m^2, K_theta = 2 sqrt(K_y) = 6 1/m (critical damping, as the defaults).
-# Collision-free with `cpsnav run` (seed 1, clearance 0.126 m).
+# Collision-free with `cpsnav run` (seed 1, clearance 0.186 m).
 # For the yang_kim baseline: `--set controller.kind=yang_kim`.
 name: fig21_comparison
 world:

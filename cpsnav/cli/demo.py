@@ -6,6 +6,7 @@ from pathlib import Path
 
 from cpsnav import api
 
+HEADLINE = ("loss_hold_count", "failed", "shortest_first_fail_s", "worst_margin")
 FIG20 = Path(__file__).resolve().parents[2] / "configs" / "paper" / "fig20_burst_loss.yaml"
 
 
@@ -28,9 +29,11 @@ def run_demo(out: Path, scenario: Path = FIG20) -> dict:
 
 def _handle(args: argparse.Namespace) -> int:
     result = run_demo(Path(args.out))["fig20"]
-    keys = ("status", "collided", "min_clearance_m", "real_time_factor", "monitor",
-            "content_hash")
-    print(json.dumps({k: result.get(k) for k in keys}, indent=2))
+    keys = ("status", "collided", "min_clearance_m", "real_time_factor", "content_hash")
+    shown = {k: result.get(k) for k in keys}
+    monitor = result.get("monitor") or {}
+    shown["monitor"] = {k: monitor.get(k) for k in HEADLINE}
+    print(json.dumps(shown, indent=2))
     return 0 if result.get("status") == "completed" else 1
 
 

@@ -2,7 +2,8 @@
 
 `Summary.from_dict(d)`; every field of the file stays reachable as `summary["key"]` (and in
 `data`), including the measurements the typed fields leave out.
-`monitor` and `tracking` stay mappings: their fields are the monitor's (cpsnav.record.summary).
+`monitor` and `tracking` stay mappings (their fields: cpsnav.record.monitor_summary and
+cpsnav.record.summary).
 """
 
 from dataclasses import dataclass
