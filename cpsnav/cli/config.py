@@ -46,7 +46,10 @@ def describe(config: ScenarioConfig) -> str:
 
 
 def _schema(args: argparse.Namespace) -> int:
-    print(json.dumps(ScenarioConfig.model_json_schema(by_alias=True), indent=2))
+    model = ScenarioConfig
+    if args.sweep:
+        from cpsnav.sweep.spec import SweepConfig as model
+    print(json.dumps(model.model_json_schema(by_alias=True), indent=2))
     return 0
 
 
@@ -67,6 +70,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     config = sub.add_parser("config", help="scenario files: JSON Schema and validation")
     which = config.add_subparsers(dest="config_command", required=True)
     p = which.add_parser("schema", help="print the JSON Schema of a scenario file")
+    p.add_argument("--sweep", action="store_true", help="of a sweep file instead")
     p.set_defaults(handler=_schema)
     p = which.add_parser("check", help="validate a scenario file (exit 2 on errors)")
     p.add_argument("file", help="scenario YAML file")

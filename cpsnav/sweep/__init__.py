@@ -1,0 +1,1 @@
+"""Loss-sweep experiments: many seeded runs over loss grids, aggregated."""

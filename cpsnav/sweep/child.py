@@ -1,0 +1,63 @@
+"""`python -m cpsnav.sweep.child`: the process a sweep worker runs its runs in.
+
+It imports cpsnav once and then runs one run per line of stdin: {"config": PATH, "out": DIR}
+(PATH: the run's resolved scenario as JSON), and answers with one line on stdout:
+{"status", "error", "wall_time_s"}. Anything else it would print goes to stderr. It ends at
+the end of its input, and when its worker dies. The worker starts it in a session of
+its own, so that a run's own processes (its Zenoh agents) go with it when the worker kills
+the group.
+"""
+
+import json
+import os
+import signal
+import sys
+import threading
+import time
+import traceback
+
+from cpsnav import launch
+from cpsnav.config import validate_scenario
+from cpsnav.configbase import read_text
+
+PARENT_POLL_S = 0.5
+
+
+def _run(task: dict) -> dict:
+    start = time.monotonic()
+    try:
+        config = validate_scenario(task["config"], json.loads(read_text(task["config"])))
+        summary = launch.run(config, task["out"], status=False)
+        status, error = summary.get("status", "failed"), summary.get("error")
+    except Exception as e:  # noqa: BLE001 - any failure of the run is its outcome
+        status, error = "failed", f"{type(e).__name__}: {e}"
+        traceback.print_exc()
+    return {"status": status, "error": error, "wall_time_s": time.monotonic() - start}
+
+
+def _die_with_parent() -> None:
+    """A watcher thread: once the worker that started it is gone (this process was given
+    another parent), kill this process group, the run's own processes with it."""
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        os.killpg(0, signal.SIGKILL)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def main() -> int:
+    _die_with_parent()
+    answers = sys.stdout
+    sys.stdout = sys.stderr
+    for line in sys.stdin:
+        if line.strip():
+            answers.write(json.dumps(_run(json.loads(line))) + "\n")
+            answers.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,191 @@
+"""Sweeps: the same table whatever the workers, the executor, a kill -9 and a resume; a
+failing or hanging run recorded, retried and never dropped; a bad sweep file refused
+before anything runs."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from cpsnav.cli import main
+from cpsnav.sweep.plan import plan_sweep
+from cpsnav.sweep.run import run_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+FIG20 = ROOT / "configs" / "paper" / "fig20_burst_loss.yaml"
+CMD = "graph.edges[controller.cmd->plant.cmd].channel"
+GRID = {  # 2 x 2 cells x 3 seeds, 2 s each
+    "scenario": str(FIG20),
+    "set": ["run.duration_s=2.0"],
+    "grid": {f"{CMD}.loss": [[], [{"kind": "bernoulli", "p": 0.3}]],
+             "controller.k1": [3.0, 5.0]},
+    "seeds": 3,
+    "seed": 1,
+}
+
+
+def write(tmp_path: Path, data: dict, name: str = "sweep.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def rows(out: Path) -> list[dict]:
+    with open(out / "results.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The grid with two local workers."""
+    tmp = tmp_path_factory.mktemp("sweep")
+    out = tmp / "two"
+    result = run_sweep(write(tmp, GRID), out, workers=2, progress=False)
+    return tmp, out, result
+
+
+def test_grid_runs_every_cell_and_seed_with_common_seeds(reference):
+    _, out, result = reference
+    table = rows(out)
+    assert result.ran == 12 and not result.failed
+    assert [(r["cell"], r["seed"]) for r in table] == [
+        (str(c), str(s)) for c in range(4) for s in (1, 2, 3)]
+    assert all(r["status"] == "completed" and r["attempts"] == "1" for r in table)
+    lossy = [r for r in table if r[f"{CMD}.loss"] != "[]"]
+    assert len(lossy) == 6
+    assert all(float(r["links[controller.cmd->plant.cmd].loss_rate"]) > 0 for r in lossy)
+    assert len({r["content_hash"] for r in table}) == 12  # every run differs
+    assert (out / "sweep.json").exists()
+    assert not list(out.glob("runs/*/run.mcap"))  # --keep failures: none kept
+
+
+def test_one_worker_and_dask_give_the_same_table(reference):
+    tmp, out, _ = reference
+    one = tmp / "one"
+    run_sweep(tmp / "sweep.yaml", one, workers=1, progress=False)
+    assert (one / "results.csv").read_bytes() == (out / "results.csv").read_bytes()
+    dask = tmp / "dask"
+    run_sweep(tmp / "sweep.yaml", dask, workers=2, executor="dask", progress=False)
+    assert (dask / "results.csv").read_bytes() == (out / "results.csv").read_bytes()
+
+
+def test_a_second_run_resumes_and_runs_nothing(reference):
+    tmp, out, _ = reference
+    before = (out / "results.csv").read_bytes()
+    again = run_sweep(tmp / "sweep.yaml", out, workers=2, progress=False)
+    assert again.ran == 0 and (out / "results.csv").read_bytes() == before
+
+
+def test_killed_with_sigkill_and_resumed_equals_the_uninterrupted_sweep(reference, tmp_path):
+    tmp, out, _ = reference
+    data = dict(GRID, set=["run.duration_s=4.0"])  # longer runs: the kill lands mid-sweep
+    sweep = write(tmp_path, data)
+    whole = tmp_path / "whole"
+    run_sweep(sweep, whole, workers=2, progress=False)
+    cut = tmp_path / "cut"
+    command = [sys.executable, "-m", "cpsnav.cli", "sweep", str(sweep), "--out", str(cut),
+               "--workers", "2"]
+    proc = subprocess.Popen(command, cwd=ROOT, start_new_session=True,
+                            stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while len(list(cut.glob("runs/*/outcome.json"))) < 3:
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.05)
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    finished = len(list(cut.glob("runs/*/outcome.json")))
+    assert 3 <= finished < 12
+    time.sleep(1.0)  # the runs' child processes see their worker gone and end
+    resumed = run_sweep(sweep, cut, workers=2, progress=False)
+    assert resumed.ran == 12 - finished
+    assert (cut / "results.csv").read_bytes() == (whole / "results.csv").read_bytes()
+
+
+LAWS = '''
+import time
+
+
+class Law:
+    """Zero commands; raises or hangs when told to."""
+
+    def __init__(self, mode: str = "fine"):
+        self.mode = mode
+
+    def command(self, xe, ye, te, vd, wd):
+        if self.mode == "raise":
+            raise RuntimeError("boom")
+        if self.mode == "hang":
+            time.sleep(60)
+        return 0.0, 0.0
+'''
+
+
+def test_failing_and_hanging_runs_are_recorded_retried_and_the_sweep_completes(
+        tmp_path, monkeypatch, capsys):
+    (tmp_path / "sweeplaws.py").write_text(LAWS)
+    monkeypatch.chdir(tmp_path)  # the law is imported from the working folder
+    data = {"scenario": str(FIG20), "set": ["run.duration_s=1.0", "controller.law=sweeplaws:Law"],
+            "grid": {"controller.params": [{"mode": "fine"}, {"mode": "raise"},
+                                           {"mode": "hang"}]},
+            "seeds": [4]}
+    out = tmp_path / "out"
+    assert main(["sweep", str(write(tmp_path, data)), "--out", str(out), "--workers", "2",
+                 "--timeout", "3"]) == 1
+    fine, boom, hang = rows(out)
+    assert (fine["status"], fine["attempts"]) == ("completed", "1")
+    assert (boom["status"], boom["attempts"]) == ("aborted", "2") and "boom" in boom["error"]
+    assert (hang["status"], hang["attempts"]) == ("timeout", "2")
+    assert boom["collided"] == "" and hang["content_hash"] == ""
+    err = capsys.readouterr().err
+    assert "failed: cell 1 seed 4" in err and "failed: cell 2 seed 4" in err
+    assert len(list(out.glob("runs/*/run.mcap"))) == 2  # --keep failures
+    leftovers = subprocess.run(["pgrep", "-f", "cpsnav.sweep.child"], capture_output=True,
+                               text=True).stdout.split()
+    assert not [p for p in leftovers if Path(f"/proc/{p}/cwd").resolve() == tmp_path]
+
+
+@pytest.mark.parametrize("change, where", [
+    ({"grid": {"controller.k9": [1.0]}}, "controller"),
+    ({"grid": {"controller.k1": [1.0, -2.0]}}, "cell 1 (controller.k1=-2.0)"),
+    ({"zip": {"controller.k2": [1.0, 2.0], "controller.rate_hz": [1.0]}},
+     "zip: Value error, zip axes must have equal lengths"),
+    ({"zip": {"controller.k1": [1.0, 3.0]}}, "an axis is in grid and zip: ['controller.k1']"),
+    ({"metrics": ["monitor.failed.sined"]}, "metrics: summary path monitor.failed.sined"),
+    ({"seeds": 0}, "seeds"),
+    ({"grid": {"controller.k1": {"start": 0, "stop": 1, "num": 3, "scale": "log"}}}, "log"),
+    ({"colour": "red"}, "colour"),
+])
+def test_a_bad_sweep_file_is_refused_before_any_run(tmp_path, capsys, change, where):
+    out = tmp_path / "out"
+    assert main(["sweep", str(write(tmp_path, {**GRID, **change})), "--out", str(out)]) == 2
+    assert where in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_ranges_zip_and_seed_lists_expand_as_documented(tmp_path):
+    data = {"scenario": str(FIG20),
+            "grid": {"controller.k1": {"start": 1.0, "stop": 100.0, "num": 3, "scale": "log"}},
+            "zip": {"controller.k2": [1.0, 2.0], "controller.rate_hz": [10.0, 20.0]},
+            "seeds": [7, 3]}
+    plan = plan_sweep(write(tmp_path, data))
+    assert [d.label for d in plan.dims] == ["controller.k1", "controller.k2"]
+    assert [dict(c)["controller.k1"] for c in plan.cells[::2]] == pytest.approx([1, 10, 100])
+    assert [(dict(c)["controller.k2"], dict(c)["controller.rate_hz"]) for c in plan.cells[:2]] \
+        == [(1.0, 10.0), (2.0, 20.0)]
+    assert [(r.cell, r.seed) for r in plan.runs[:4]] == [(0, 7), (0, 3), (1, 7), (1, 3)]
+    assert plan.runs[0].config.run.seed == 7 and plan.runs[0].config.controller.k1 == 1.0
+
+
+def test_sweep_schema_is_printed(capsys):
+    assert main(["config", "schema", "--sweep"]) == 0
+    assert '"grid"' in capsys.readouterr().out
