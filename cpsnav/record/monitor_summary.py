@@ -15,7 +15,7 @@ Values that do not apply (no failure, no loss hold) are null.
 
 import math
 from collections.abc import Iterable, Mapping
-from dataclasses import asdict, is_dataclass
+from dataclasses import is_dataclass
 from typing import Any
 
 from cpsnav.config import MonitorConfig
@@ -26,7 +26,7 @@ _TAIL_FIELDS = ("peak_abs_s1", "peak_abs_s2", "z1_start", "z1_end", "recovery_s"
 
 
 def _fields(obj: Any) -> Mapping[str, Any]:
-    return asdict(obj) if is_dataclass(obj) else obj
+    return vars(obj) if is_dataclass(obj) else obj  # flat messages: their fields
 
 
 def _value(x: Any) -> Any:

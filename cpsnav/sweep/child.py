@@ -16,6 +16,8 @@ import threading
 import time
 import traceback
 
+import cv2
+
 from cpsnav import launch
 from cpsnav.config import validate_scenario
 from cpsnav.configbase import read_text
@@ -50,6 +52,7 @@ def _die_with_parent() -> None:
 
 def main() -> int:
     _die_with_parent()
+    cv2.setNumThreads(1)  # one core per worker (with ONE_THREAD in its environment)
     answers = sys.stdout
     sys.stdout = sys.stderr
     for line in sys.stdin:

@@ -28,6 +28,8 @@ from cpsnav.record.recorder import MCAP_NAME
 from cpsnav.sweep.store import OUTCOME_NAME
 
 ATTEMPTS = 2  # a failed run is retried once
+# one thread per run: a worker is one core (numpy's BLAS would take every core for eigvalsh)
+ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 _TERM_GRACE_S = 3.0
 
 
@@ -39,7 +41,8 @@ class _Child:
         self._log = open(log_dir / f"worker-{os.getpid()}.log", "ab")  # noqa: SIM115
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "cpsnav.sweep.child"], stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE, stderr=self._log, start_new_session=True)
+            stdout=subprocess.PIPE, stderr=self._log, start_new_session=True,
+            env={**os.environ, **ONE_THREAD})
 
     def run(self, task: dict, timeout_s: float) -> dict:
         """One run: its answer, or a failed/timeout outcome (the child then killed)."""

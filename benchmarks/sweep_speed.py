@@ -1,0 +1,64 @@
+"""Sweep throughput: the same small sweep (Fig. 20, 2 cells x 8 seeds, 20 s each, in-process)
+with 1 and with 2 local workers, in fresh folders, in one benchmark run.
+
+Prints runs per minute for each, the parallel efficiency (the 2-worker rate over twice the
+1-worker rate; target >= 0.85) and the sweep's own overhead per worker count (its wall time
+against the sum of its runs' own wall times, from their summaries, over the workers;
+target <= 10 %), each with PASS/MISS.
+
+Run: .venv/bin/python benchmarks/sweep_speed.py [--repeat N]
+"""
+
+import argparse
+import json
+import tempfile
+from pathlib import Path
+
+import yaml
+
+from cpsnav.sweep.run import run_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+SWEEP = {
+    "scenario": str(ROOT / "configs" / "paper" / "fig20_burst_loss.yaml"),
+    "set": ["run.duration_s=20.0"],
+    "grid": {"controller.k1": [4.0, 5.0]},
+    "seeds": 8,
+}
+EFFICIENCY_TARGET, OVERHEAD_TARGET = 0.85, 0.10
+
+
+def one_sweep(tmp: Path, workers: int, name: str) -> tuple[float, float]:
+    """(runs per minute, overhead) of the sweep with `workers` workers in a fresh folder."""
+    path = tmp / "sweep.yaml"
+    path.write_text(yaml.safe_dump(SWEEP))
+    out = tmp / name
+    result = run_sweep(path, out, workers=workers, progress=False)
+    runs_s = sum(json.loads(p.read_text())["wall_time_s"]
+                 for p in out.glob("runs/*/summary.json"))
+    return 60.0 * result.ran / result.wall_time_s, result.wall_time_s / (runs_s / workers) - 1.0
+
+
+def verdict(ok: bool) -> str:
+    return "PASS" if ok else "MISS"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--repeat", type=int, default=1, help="interleaved 1/2-worker pairs")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as d:
+        for k in range(args.repeat):
+            one, over1 = one_sweep(Path(d), 1, f"one{k}")
+            two, over2 = one_sweep(Path(d), 2, f"two{k}")
+            eff = two / (2 * one)
+            print(f"[{k}] 1 worker {one:6.1f} runs/min, 2 workers {two:6.1f} runs/min")
+            print(f"    parallel efficiency {eff:.2f} (>= {EFFICIENCY_TARGET}) "
+                  f"{verdict(eff >= EFFICIENCY_TARGET)}")
+            for n, over in ((1, over1), (2, over2)):
+                print(f"    overhead with {n} worker(s) {100 * over:5.1f} % "
+                      f"(<= {100 * OVERHEAD_TARGET:.0f} %) {verdict(over <= OVERHEAD_TARGET)}")
+
+
+if __name__ == "__main__":
+    main()
