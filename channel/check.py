@@ -1,16 +1,18 @@
 """`cpsnav channel check`: realize a loss model and compare with its theory.
 
 Inputs: a spec, n messages (seq 0..n-1, sent at seq / rate_hz), seed, link name. Outputs: the
-realized summary (`channel.stats.summarize`) with the model's theory, the burst-length histogram
-against the theoretical distribution where the model gives one, a text table and a PNG.
+realized summary (`channel.stats.summarize`) with the model's theory and `parameters` (ours: both
+forms of a Gilbert-Elliott spec, a burst's drawn start), the burst-length histogram against the
+theoretical distribution where the model gives one, a text table and a PNG.
 """
 
 import numpy as np
 
 from channel import stats
 from channel.loss import LossModel, build_loss
+from channel.loss.scripted import Burst
 from channel.loss.timed import TimedGilbertElliott
-from channel.specs import LossSpec
+from channel.specs import LossSpec, TwoForms
 from cpsnav.errors import ConfigError
 
 KMAX = 15  # histogram rows shown; longer bursts are pooled
@@ -21,6 +23,28 @@ def theory_model(model: LossModel, rate_hz: float) -> LossModel:
     if isinstance(model, TimedGilbertElliott):
         return build_loss(model.sampled(rate_hz), seed=0, link="theory")
     return model
+
+
+def given_or(spec: TwoForms, name: str, theory: float | None) -> float | None:
+    """The spec's `name` if it was given, else the model's value."""
+    value = getattr(spec, name)
+    return theory if value is None else value
+
+
+def parameters(spec: LossSpec, model: LossModel, sent_s: list[float]) -> dict | None:
+    """Both forms of a Gilbert-Elliott spec, the one not given from the model's theory (for
+    the timed kind: its long-run loss and mean bad sojourn); a burst's window with the drawn
+    start and the span of the check's send times; None for other models."""
+    if isinstance(spec, TwoForms):
+        timed = isinstance(model, TimedGilbertElliott)
+        theory = (model.loss_rate, model.mean_bad_s if timed else model.mean_burst)
+        natives = {n: getattr(spec, n) for n in spec.NATIVE}
+        rates = {n: given_or(spec, n, t) for n, t in zip(spec.RATE, theory, strict=True)}
+        return {**natives, **rates, "given": list(spec.given_form)}
+    if isinstance(model, Burst):
+        return {"length_s": model.length_s, "window": list(model.window),
+                "start_s": model.start_s, "end_s": model.end_s, "sent_s": sent_s}
+    return None
 
 
 def run_check(spec: LossSpec, n: int, seed: int, rate_hz: float = 30.0, link: str = "check"):
@@ -35,6 +59,7 @@ def run_check(spec: LossSpec, n: int, seed: int, rate_hz: float = 30.0, link: st
     summary = stats.summarize(lost)
     theory = theory_model(model, rate_hz)
     summary["theory"] = {"loss_rate": theory.loss_rate, "mean_burst": theory.mean_burst}
+    summary["parameters"] = parameters(spec, model, [0.0, (n - 1) / rate_hz])
     bursts = stats.burst_lengths(lost)
     kmax = max(1, min(KMAX, summary["max_burst"]))
     counts = stats.histogram(bursts, kmax)
@@ -54,10 +79,31 @@ def _fmt(x, digits: int = 5) -> str:
     return "-" if x is None else f"{x:.{digits}g}"
 
 
+def _fmt_value(x) -> str:
+    if isinstance(x, list):
+        return "[" + ", ".join(_fmt_value(v) for v in x) + "]"
+    return x if isinstance(x, str) else _fmt(x)
+
+
+def format_parameters(params: dict | None) -> list[str]:
+    """The `parameters` lines of the report (none for models without them)."""
+    if params is None:
+        return []
+    shown = "  ".join(f"{k} {_fmt_value(v)}" for k, v in params.items() if k != "given")
+    if "given" in params:
+        return [f"parameters  {shown}  (given: {', '.join(params['given'])})"]
+    return [
+        f"parameters  {shown}",
+        "(burst: start drawn once from the seed and the link; the figures are for the n sends "
+        "at seq / rate-hz over sent_s; no long-run theory)",
+    ]
+
+
 def format_report(spec: LossSpec, seed: int, summary: dict, rows: dict) -> str:
     th = summary["theory"]
     lines = [
         f"model {spec.model_dump_json()}  seed {seed}  n {summary['n']}",
+        *format_parameters(summary["parameters"]),
         f"{'':<12}{'realized':>12}{'theory':>12}",
         f"{'loss rate':<12}{_fmt(summary['loss_rate']):>12}{_fmt(th['loss_rate']):>12}",
         f"{'mean burst':<12}{_fmt(summary['mean_burst']):>12}{_fmt(th['mean_burst']):>12}",

@@ -12,7 +12,7 @@ import numpy as np
 from cpsnav.seeding import stable_hash
 
 BLOCK = 4096
-PURPOSES = {"transitions": 1, "losses": 2, "delays": 3, "sojourns": 5}
+PURPOSES = {"transitions": 1, "losses": 2, "delays": 3, "sojourns": 5, "onsets": 6}
 
 
 def seed_sequence(seed: int, key: str, purpose: str, block: int = 0) -> np.random.SeedSequence:

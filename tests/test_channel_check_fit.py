@@ -43,8 +43,11 @@ def test_check_json(capsys):
                            "--json")
     assert code == 0
     got = json.loads(out)
-    assert set(got) == {"n", "lost", "loss_rate", "mean_burst", "max_burst", "theory"}
+    assert set(got) == {"n", "lost", "loss_rate", "mean_burst", "max_burst", "theory",
+                        "parameters"}
     assert set(got["theory"]) == {"loss_rate", "mean_burst"}
+    assert got["parameters"]["given"] == ["p", "r"]
+    np.testing.assert_allclose(got["parameters"]["loss_rate"], 0.05 / 0.35, rtol=1e-9)
     lost, _ = build_loss(parse_loss_spec(GE), 3, "check").decide_batch(np.arange(50000))
     assert {k: got[k] for k in ("n", "lost", "loss_rate", "mean_burst", "max_burst")} == (
         stats.summarize(lost))
@@ -69,6 +72,7 @@ def test_check_time_models_and_no_theory(capsys):
     got = json.loads(out)
     assert code == 0 and got["lost"] == 180 and got["max_burst"] == 120
     assert got["theory"] == {"loss_rate": None, "mean_burst": None}
+    assert got["parameters"] is None
     code, out, _ = run_cli(capsys, "check", json.dumps(outage), "--n", "900")
     assert "no theoretical burst-length distribution" in out
     timed = {"kind": "timed_gilbert_elliott", "mean_good_s": 2, "mean_bad_s": 0.3}

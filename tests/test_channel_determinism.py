@@ -17,6 +17,7 @@ SPECS = {
     "timed_gilbert_elliott": {"kind": "timed_gilbert_elliott", "mean_good_s": 1.0,
                               "mean_bad_s": 0.2, "loss_good": 0.05, "loss_bad": 0.9},
     "outages": {"kind": "outages", "windows": [[1, 2], [5, 7.5]]},
+    "burst": {"kind": "burst", "length_s": 1.5, "window": [5, 15]},
     "trace": {"kind": "trace", "losses": [0, 1, 1, 0, 0, 0, 1]},
 }
 N = 3000
@@ -47,7 +48,7 @@ def test_same_seed_same_fates_and_scalar_equals_batch(kind):
 
 
 @pytest.mark.parametrize("kind", ["bernoulli", "gilbert_elliott", "four_state",
-                                  "timed_gilbert_elliott"])
+                                  "timed_gilbert_elliott", "burst"])
 def test_different_seed_or_link_different_fates(kind):
     base = fates(kind, 3, "a")[0]
     assert not np.array_equal(base, fates(kind, 4, "a")[0])
@@ -119,7 +120,8 @@ def _fates_in_child(args):
 
 
 def test_fates_same_in_spawned_process():
-    jobs = [("gilbert_elliott", 8, "cam->guid"), ("timed_gilbert_elliott", 8, "ctl->plant")]
+    jobs = [("gilbert_elliott", 8, "cam->guid"), ("timed_gilbert_elliott", 8, "ctl->plant"),
+            ("burst", 8, "ctl->plant")]
     with mp.get_context("spawn").Pool(1) as pool:
         results = pool.map(_fates_in_child, jobs)
     for job, (lost, codes) in zip(jobs, results, strict=True):

@@ -219,7 +219,9 @@ def test_trace_intervals_and_files(tmp_path):
         (lambda: FourState(0.1, 0.7, p32=0.5, seed=0, link="x"),
          r"four_state\.p31 \+ four_state\.p32"),
         (lambda: TimedGilbertElliott(0.0, 1.0, seed=0, link="x"),
-         r"timed_gilbert_elliott\.mean_good_s must be a finite number > 0"),
+         r"timed_gilbert_elliott\.mean_good_s must be a number > 0"),  # inf: never bad
+        (lambda: TimedGilbertElliott(1.0, math.inf, seed=0, link="x"),
+         r"timed_gilbert_elliott\.mean_bad_s must be a finite number > 0"),
     ],
 )
 def test_constructor_validation(make, match):
@@ -231,7 +233,8 @@ def test_constructor_validation(make, match):
     "data, match",
     [
         ({"kind": "bernoulli", "p": 2}, r"loss spec: p: Input should be less than or equal to 1"),
-        ({"kind": "gilbert_elliott", "p": 0.1}, r"loss spec: r: Field required"),
+        ({"kind": "gilbert_elliott", "p": 0.1},
+         r"loss spec: <root>: Value error, give p and r, or loss_rate and mean_burst \(got p\)"),
         ({"kind": "outages", "windows": [[5, 4]]},
          r"windows\[0\] must satisfy 0 <= start_s < end_s"),
         ({"kind": "outages", "windows": [[-1, 4]]}, r"windows\[0\]"),

@@ -1,5 +1,6 @@
 """Loss models for channel links: Bernoulli, netem's Gilbert-Elliott and 4-state models,
-time-based Gilbert-Elliott, scripted outages, trace replay, and stacks of them."""
+time-based Gilbert-Elliott, scripted outages, a burst at a seeded time, trace replay, and stacks
+of them."""
 
 from channel.loss.base import LossDecision, LossModel
 from channel.loss.build import build_loss, build_loss_stack

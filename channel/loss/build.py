@@ -4,7 +4,7 @@ from channel import specs
 from channel.loss.base import LossModel, NoLoss, stream_key
 from channel.loss.bernoulli import Bernoulli
 from channel.loss.markov import FourState, GilbertElliott
-from channel.loss.scripted import PacketTrace, Windows, read_trace_spec_file
+from channel.loss.scripted import Burst, PacketTrace, Windows, read_trace_spec_file
 from channel.loss.stack import LossStack
 from channel.loss.timed import TimedGilbertElliott
 
@@ -25,6 +25,8 @@ def build_loss(spec: specs.LossSpec, seed: int, link: str) -> LossModel:
                                        spec.loss_bad, spec.radio, seed=seed, link=link)
         case specs.Outages():
             return Windows(spec.windows)
+        case specs.Burst():
+            return Burst(spec.length_s, spec.window, seed=seed, link=link)
         case specs.Trace():
             losses, intervals = spec.losses, spec.intervals
             if spec.path is not None:

@@ -1,9 +1,10 @@
-"""Deterministic losses: scripted outage windows in time, and replay of a recorded loss trace.
+"""Losses scripted in time, and replay of a recorded loss trace.
 
 Outages / time intervals: a message sent at t is lost iff start <= t < end for some window
-(labels "clear", "in_outage"; windows are sorted and overlapping ones merged). Per-packet trace:
-message seq is lost iff trace[seq] == 1; past the end, "wrap" replays trace[seq % len] and
-"deliver" loses nothing (labels "replay", "past_end"). No random draws.
+(labels "clear", "in_outage"; windows are sorted and overlapping ones merged). Burst (ours): one
+such window whose start is drawn once from the seed and the link (labels "clear", "in_burst").
+Per-packet trace: message seq is lost iff trace[seq] == 1; past the end, "wrap" replays
+trace[seq % len] and "deliver" loses nothing (labels "replay", "past_end"). Only Burst draws.
 """
 
 import json
@@ -12,7 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from channel.loss.base import LossDecision, LossModel, check_seq, check_seqs, check_times
-from channel.specs import check_windows
+from channel.seeding import DrawStream
+from channel.specs import check_nonnegative, check_span, check_windows
 from cpsnav.configbase import parse_yaml, read_text
 from cpsnav.errors import ConfigError
 
@@ -90,6 +92,25 @@ class Windows(LossModel):
         seqs = check_seqs(seqs)
         lost = self._inside(check_times(t_send, seqs.size, self.kind))
         return lost, lost.astype(np.int8)
+
+
+class Burst(Windows):
+    """Ours: the window [start, start + length_s), start = a + (b - a) u with u draw 0 of stream
+    (link, "onsets"): a function of the seed and the link key only (the stack position is in
+    the key, see `base.stream_key`), never of the send times. Empty when start + length_s
+    rounds to start (length_s = 0)."""
+
+    kind = "burst"
+    labels = ("clear", "in_burst")
+
+    def __init__(self, length_s: float, window, *, seed: int, link: str):
+        self.length_s = check_nonnegative(self.kind, "length_s", length_s)
+        self.window = check_span(self.kind, "window", window)
+        a, b = self.window
+        self.start_s = a + (b - a) * DrawStream(seed, link, "onsets").at(0)
+        self.end_s = self.start_s + self.length_s
+        super().__init__([(self.start_s, self.end_s)] if self.end_s > self.start_s else [],
+                         kind=self.kind)
 
 
 class PacketTrace(LossModel):

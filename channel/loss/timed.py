@@ -8,8 +8,10 @@ fixed blocks of draws, in index order, so state(t) is the same for any query ord
 Message seq is lost iff its draw u_seq of (link, "losses") is < loss_good or loss_bad, by the
 state at t_send.
 
-Theory: loss rate = pi_G loss_good + pi_B loss_bad, pi_G = mean_good_s / (mean_good_s +
-mean_bad_s).
+mean_good_s = inf: the state stays good (no switch is drawn).
+
+Theory: loss rate = pi_G loss_good + pi_B loss_bad, pi_B = mean_bad_s / (mean_good_s +
+mean_bad_s) (0 for mean_good_s = inf), pi_G = 1 - pi_B.
 The mean burst depends on the send times (None); for periodic sends at rate f the sampled state
 is exactly a Gilbert-Elliott chain (see `sampled`).
 """
@@ -30,7 +32,7 @@ class TimedGilbertElliott(LossModel):
 
     def __init__(self, mean_good_s: float, mean_bad_s: float, loss_good: float = 0.0,
                  loss_bad: float = 1.0, radio: str | None = None, *, seed: int, link: str):
-        self.mean_good_s = check_positive(self.kind, "mean_good_s", mean_good_s)
+        self.mean_good_s = check_positive(self.kind, "mean_good_s", mean_good_s, allow_inf=True)
         self.mean_bad_s = check_positive(self.kind, "mean_bad_s", mean_bad_s)
         self.loss_good = check_prob(self.kind, "loss_good", loss_good)
         self.loss_bad = check_prob(self.kind, "loss_bad", loss_bad)
@@ -51,7 +53,7 @@ class TimedGilbertElliott(LossModel):
     def states(self, t: np.ndarray) -> np.ndarray:
         """State codes (0 good, 1 bad) at times t: the parity of the switches at or before t."""
         t = np.maximum(np.asarray(t, dtype=np.float64), 0.0)
-        if t.size:
+        if t.size and math.isfinite(self.mean_good_s):
             self._extend_to(float(t.max()))
         return (np.searchsorted(self._switch, t, side="right") % 2).astype(np.int8)
 
@@ -67,20 +69,23 @@ class TimedGilbertElliott(LossModel):
         return u < np.where(codes == 1, self.loss_bad, self.loss_good), codes
 
     @property
+    def pi_bad(self) -> float:
+        """The long-run fraction of time in the bad state."""
+        return self.mean_bad_s / (self.mean_good_s + self.mean_bad_s)
+
+    @property
     def loss_rate(self) -> float:
-        pi_good = self.mean_good_s / (self.mean_good_s + self.mean_bad_s)
-        return pi_good * self.loss_good + (1.0 - pi_good) * self.loss_bad
+        return (1.0 - self.pi_bad) * self.loss_good + self.pi_bad * self.loss_bad
 
     def sampled(self, rate_hz: float) -> GilbertElliottSpec:
         """The equivalent netem Gilbert-Elliott chain for sends at t = seq / rate_hz: with
         nu = 1/mean_good_s + 1/mean_bad_s and dt = 1/rate_hz, p = pi_B (1 - exp(-nu dt)) and
         r = pi_G (1 - exp(-nu dt)); exact in distribution, the loss drawn from the state at t."""
         rate_hz = check_positive(self.kind, "rate_hz", rate_hz)
-        total = self.mean_good_s + self.mean_bad_s
         mix = -math.expm1(-(1.0 / self.mean_good_s + 1.0 / self.mean_bad_s) / rate_hz)
         return GilbertElliottSpec(
-            p=self.mean_bad_s / total * mix,
-            r=self.mean_good_s / total * mix,
+            p=self.pi_bad * mix,
+            r=(1.0 - self.pi_bad) * mix,
             loss_bad=self.loss_bad,
             loss_good=self.loss_good,
         )
