@@ -39,7 +39,7 @@ PINNED = {
 
 def _scenario_files() -> dict[str, Path]:
     files = sorted((ROOT / "configs").rglob("*.yaml"))
-    return {p.stem: p for p in files if "examples" not in p.parts}
+    return {p.stem: p for p in files if not {"examples", "sweeps"} & set(p.parts)}
 
 
 def test_every_scenario_is_pinned():

@@ -17,7 +17,7 @@ from cpsnav.overrides import apply_overrides, load_config, parse_assignment, par
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "configs" / "paper"
-CONFIGS = sorted((ROOT / "configs").glob("**/*.yaml"))
+CONFIGS = sorted(p for p in (ROOT / "configs").glob("**/*.yaml") if "sweeps" not in p.parts)
 TWO = ROOT / "configs" / "two_obstacles.yaml"  # has no graph: section
 FIG20 = PAPER / "fig20_burst_loss.yaml"
 CMD = 4  # index of controller.cmd -> plant.cmd in the paper's graph

@@ -189,3 +189,18 @@ def test_ranges_zip_and_seed_lists_expand_as_documented(tmp_path):
 def test_sweep_schema_is_printed(capsys):
     assert main(["config", "schema", "--sweep"]) == 0
     assert '"grid"' in capsys.readouterr().out
+
+
+def test_sweep_report_command_redraws_the_report(reference, capsys):
+    _, out, _ = reference
+    assert main(["sweep", "report", str(out)]) == 0
+    printed = capsys.readouterr().out.split()
+    assert str(out / "cells.csv") in printed and str(out / "report.md") in printed
+    assert (out / "report" / "collision_probability.png").read_bytes()[:4] == b"\x89PNG"
+    assert main(["sweep", "report"]) == 2
+
+
+@pytest.mark.parametrize("name, runs", [("burst_length", 420), ("ge_grid", 250)])
+def test_the_shipped_sweeps_plan(name, runs):
+    plan = plan_sweep(ROOT / "configs" / "sweeps" / f"{name}.yaml")
+    assert len(plan.runs) == runs and len({r.key for r in plan.runs}) == runs

@@ -27,6 +27,7 @@ or "no failure".
 import json
 import math
 import os
+import re
 import statistics
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -52,6 +53,7 @@ from cpsnav.sweep.stats import (
 )
 
 REPORT_DIR, REPORT_NAME = "report", "report.md"
+_SEGMENT = re.compile(r"[^.\[]+(?:\[[^\]]*\])*")
 COLLIDED, HOLDS = "collided", "monitor.loss_hold_count"
 ERROR_CHARS = 160  # ours: report.md cuts a failed run's error there (results.csv has it all)
 FIRST_FAIL = "monitor.shortest_first_fail_s.signed"
@@ -86,6 +88,12 @@ class Figure:
     probability: bool = False
     interval: bool = True
 
+
+
+def short_label(path: str) -> str:
+    """The last two segments of an axis path, for figure axes (report.md has it whole):
+    `graph.edges[a.b->c.d].channel.loss[0].loss_rate` -> `loss[0].loss_rate`."""
+    return ".".join(_SEGMENT.findall(path)[-2:])
 
 def _collision(runs: list[dict[str, Any]]) -> Estimate:
     values = values_of(runs, COLLIDED)
@@ -241,7 +249,7 @@ def _heatmap(fig: Figure, dims: list[dict[str, Any]], estimates: list[Estimate])
     ax.set_xticks(range(len(xs)), [show(v) for v in xs])
     ax.set_yticks(range(len(ys)), [show(v) for v in ys])
     interval = ", 95% interval" if fig.interval else ""
-    ax.set(xlabel=dims[1]["label"], ylabel=dims[0]["label"],
+    ax.set(xlabel=short_label(dims[1]["label"]), ylabel=short_label(dims[0]["label"]),
            title=f"{fig.title}\n(x: the second dim, y: the first; per cell: value, "
                  f"n = {fig.counts}{interval})")
     figure.colorbar(image, ax=ax, label=fig.axis)
@@ -283,7 +291,8 @@ def _lines(fig: Figure, dims: list[dict[str, Any]], estimates: list[Estimate]) -
     _span(ax, xs)
     if ticks:
         ax.set_xticks(xs, ticks)
-    ax.set(xlabel=dims[0]["label"], ylabel=fig.axis, title=f"{fig.title}\n({_subtitle(fig)})")
+    ax.set(xlabel=short_label(dims[0]["label"]), ylabel=fig.axis,
+           title=f"{fig.title}\n({_subtitle(fig)})")
     ax.grid(alpha=0.3)
     return figure
 
@@ -299,8 +308,8 @@ def _grouped(fig: Figure, dims: list[dict[str, Any]], estimates: list[Estimate])
     for value, group in zip(dims[k]["values"], by_group, strict=True):
         _draw_line(ax, xs, group, label=show(value))
     _span(ax, xs)
-    ax.legend(title=dims[k]["label"], fontsize=8)
-    ax.set(xlabel=dims[1 - k]["label"], ylabel=fig.axis,
+    ax.legend(title=short_label(dims[k]["label"]), fontsize=8)
+    ax.set(xlabel=short_label(dims[1 - k]["label"]), ylabel=fig.axis,
            title=f"{fig.title}\n({_subtitle(fig)})")
     ax.grid(alpha=0.3)
     return figure
