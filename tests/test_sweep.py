@@ -204,3 +204,12 @@ def test_sweep_report_command_redraws_the_report(reference, capsys):
 def test_the_shipped_sweeps_plan(name, runs):
     plan = plan_sweep(ROOT / "configs" / "sweeps" / f"{name}.yaml")
     assert len(plan.runs) == runs and len({r.key for r in plan.runs}) == runs
+
+
+def test_a_sweep_over_zenoh_gives_the_in_process_table(tmp_path):
+    sweep = write(tmp_path, {**GRID, "grid": {"controller.k1": [3.0, 5.0]}, "seeds": 1})
+    run_sweep(sweep, tmp_path / "zenoh", workers=2, transport="zenoh", progress=False)
+    run_sweep(sweep, tmp_path / "inproc", workers=2, progress=False)
+    table = (tmp_path / "zenoh" / "results.csv").read_bytes()
+    assert table == (tmp_path / "inproc" / "results.csv").read_bytes()
+    assert all(r["status"] == "completed" for r in rows(tmp_path / "zenoh"))
