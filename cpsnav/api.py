@@ -52,4 +52,4 @@ def run(config: ScenarioConfig, out: str | os.PathLike | None = None, *,
         data["run"] = {**data["run"], **changes}
         config = validate_scenario("<cpsnav.run arguments>", data)
     out_dir = Path(out) if out is not None else default_out(config)
-    return Summary.from_dict(launch.run(config, out_dir, status=status))
+    return Summary.from_dict(launch.run(config, out_dir, status=status), out_dir)

@@ -3,8 +3,9 @@ summary.json out.
 
 `run(config, out_dir, status=True) -> summary` resolves the scenario's graph (every node
 kind, built-in or user) and dispatches on config.run.transport and config.run.mode.
+The resolved config goes to `<out_dir>/config.json` (any run can be replayed from it).
 inproc: every node and the recorder in this process (cpsnav.runtime.inproc). zenoh: the
-resolved config goes to `<out_dir>/config.json`, the recorder runs in its own process
+recorder runs in its own process
 (`python -m agents.recorder`), and every node in one of its own (`python -m agents.node
 --name NAME`) under the run's own key prefix `cpsnav/<run id>`, so runs at once never hear
 each other (cpsnav.runtime.zenoh_run). An agent that dies, Ctrl-C (SIGINT) or SIGTERM end
@@ -43,8 +44,9 @@ class StatusLine:
     """The live status line on stderr, redrawn at most every STATUS_EVERY_S on a terminal;
     elsewhere (a log file, CI) one plain line every LOG_EVERY_S."""
 
-    def __init__(self, recorder, end_s: float, enabled: bool, stream=sys.stderr):
-        self.recorder, self.end_s, self.enabled, self.stream = recorder, end_s, enabled, stream
+    def __init__(self, recorder, end_s: float, enabled: bool, stream=None):
+        self.recorder, self.end_s, self.enabled = recorder, end_s, enabled
+        self.stream = stream or sys.stderr
         self._tty = bool(getattr(stream, "isatty", lambda: False)())
         self._every = STATUS_EVERY_S if self._tty else LOG_EVERY_S
         self.start = time.monotonic()
@@ -108,11 +110,11 @@ def run(config: ScenarioConfig, out_dir: Path, status: bool = True,
     out_dir.mkdir(parents=True, exist_ok=True)
     run_id = os.urandom(6).hex()
     meta = {"transport": config.run.transport, "mode": config.run.mode, "run_id": run_id}
-    config_path = out_dir / "config.json"
+    config_path = out_dir / "config.json"  # every run's: `cpsnav verify DIR` replays it
+    write_bytes_atomic(config_path, config.model_dump_json(by_alias=True, indent=2).encode())
     if config.run.transport == "inproc":
         recorder = Recorder(out_dir, config, meta)
     else:
-        write_bytes_atomic(config_path, config.model_dump_json(by_alias=True, indent=2).encode())
         recorder = RecorderProcess(RECORDER_COMMAND, out_dir, config_path, meta)
     line = StatusLine(recorder, config.run.duration_s, status)
     timing: dict[str, Any] = {"mode": config.run.mode, "transport": config.run.transport,

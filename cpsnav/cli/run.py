@@ -1,7 +1,8 @@
 """`cpsnav run CONFIG`: run a scenario as a process graph and record it (cpsnav.api.run).
 
-Everything is validated before anything starts: a config error exits with status 2 and
-names the file, the field path and the value; a run that does not complete exits 1.
+Everything is validated before anything starts: a config error, a malformed --expect or a
+path no summary has exits with status 2 and names the file, the field path and the value; a
+run that does not complete, or whose expectations fail (a table says which), exits 1.
 """
 
 import argparse
@@ -10,6 +11,7 @@ from typing import Any
 
 from cpsnav import api
 from cpsnav.cli.config import add_set
+from cpsnav.record import expect
 
 RUN_FIELDS = ("seed", "mode", "transport", "duration_s")  # flags applied after every --set
 
@@ -53,10 +55,18 @@ def format_summary(summary: dict, out_dir: Path) -> str:
 def _run(args: argparse.Namespace) -> int:
     fields = {field: getattr(args, field) for field in RUN_FIELDS}
     config = api.load_scenario(args.config, args.set or (), run=fields)
+    texts = [*(args.expect or ()), *(expect.read_file(args.expect_file)
+                                     if args.expect_file else ())]
+    expectations = expect.parse_all(texts)
+    expect.check(expectations, config)  # before anything starts: exit 2
     out_dir = Path(args.out) if args.out else api.default_out(config)
     summary = api.run(config, out_dir, status=True)
     print(format_summary(summary.data, out_dir))
-    return 0 if summary.completed else 1
+    if not expectations:
+        return 0 if summary.completed else 1
+    outcomes = expect.evaluate(expectations, summary.data)
+    print(expect.table(outcomes))
+    return 0 if summary.completed and all(o.ok for o in outcomes) else 1
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -69,4 +79,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="override run.duration_s")
     p.add_argument("--out", help="output folder (default: out/runs/<name>-seed<seed>)")
     add_set(p)
+    p.add_argument("--expect", action="append", metavar="EXPR",
+                   help="what must hold, e.g. 'collided == false' or 'min_clearance_m > 0.1 "
+                        "and monitor.failed.signed == 0' (repeatable; exit 1 if one fails)")
+    p.add_argument("--expect-file", metavar="FILE", help="a YAML list of --expect expressions")
     p.set_defaults(handler=_run)

@@ -19,10 +19,8 @@ Calls may come from several threads: one lock serialises them.
 """
 
 import json
-import platform
 import threading
 import time
-from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any, Literal
 
@@ -33,6 +31,7 @@ from cpsnav.messages import DepthFrame, Message, Pose, encode
 from cpsnav.record import mcap_out
 from cpsnav.record.hashing import ContentHash
 from cpsnav.record.summary import SummaryBuilder, check_timing
+from cpsnav.versions import HASHED, versions
 
 MCAP_NAME = "run.mcap"
 SUMMARY_NAME = "summary.json"
@@ -41,16 +40,6 @@ META_METADATA = "cpsnav.meta"
 SCENE_TOPIC = "/scene"
 FATES_TOPIC = "/channel/fates"
 _clock = time.monotonic
-
-
-def _versions() -> dict[str, str]:
-    out = {"python": platform.python_version()}
-    for dist in ("cpsnav", "numpy", "eclipse-zenoh", "mcap"):
-        try:
-            out[dist] = importlib_metadata.version(dist)
-        except importlib_metadata.PackageNotFoundError:
-            out[dist] = "not installed"
-    return out
 
 
 def _as_text(value: Any) -> str:
@@ -85,7 +74,7 @@ class Recorder:
         self._out.metadata(RUN_METADATA, {
             "config": config.model_dump_json(by_alias=True),
             "seed": str(config.run.seed),
-            **_versions(),
+            **versions((*HASHED, "eclipse-zenoh", "mcap")),
         })
         if meta:
             self._out.metadata(META_METADATA, {str(k): _as_text(v) for k, v in meta.items()})

@@ -1,12 +1,13 @@
 """A typed view of summary.json: what a person asks first about a run, as attributes.
 
-`Summary.from_dict(d)`; every field of the file stays reachable as `summary["key"]` (and in
+`Summary.from_dict(d, out_dir)`; every field of the file stays reachable as `summary["key"]` (and in
 `data`), including the measurements the typed fields leave out.
 `monitor` and `tracking` stay mappings (their fields: cpsnav.record.monitor_summary and
 cpsnav.record.summary).
 """
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 
@@ -41,6 +42,7 @@ class Summary:
     tracking: dict[str, float | None]
     content_hash: str
     data: dict[str, Any]
+    out_dir: Path | None = None  # the run's folder, when known
 
     @property
     def completed(self) -> bool:
@@ -50,8 +52,9 @@ class Summary:
         return self.data[key]
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "Summary":
+    def from_dict(cls, data: dict[str, Any], out_dir: Path | None = None) -> "Summary":
         links = {name: LinkStats(**{f: link[f] for f in LinkStats.__dataclass_fields__})
                  for name, link in data["links"].items()}
-        fields = {f: data[f] for f in cls.__dataclass_fields__ if f not in ("links", "data")}
-        return cls(**fields, links=links, data=data)
+        skip = ("links", "data", "out_dir")
+        fields = {f: data[f] for f in cls.__dataclass_fields__ if f not in skip}
+        return cls(**fields, links=links, data=data, out_dir=out_dir)

@@ -14,6 +14,7 @@ Definitions:
 - tracking: RMS of the errors (25) of the Truth pose against the controller's Reference at
   each Reference time (both are emitted at the controller's step time; if the plant has no
   step then, the latest Truth before it).
+- versions: Python and the distributions the content hash depends on (cpsnav.versions).
 - monitor: the loss holds' verdicts, the theorems and the normal-gap diagnostics, from the
   monitor's LossHold records and MonitorSamples (cpsnav.record.monitor_summary).
 """
@@ -30,12 +31,14 @@ from cpsnav.control.tracking import tracking_error
 from cpsnav.loss_holds import CHECKS
 from cpsnav.messages import Collision, LossHold, Message, MonitorSample, Reference, Truth
 from cpsnav.record.monitor_summary import monitor_summary
+from cpsnav.versions import versions
 
 LINK_FIELDS = ("sent", "delivered", "dropped", "late", "loss_rate", "max_burst")
 TIMING_KEYS = ("mode", "transport", "sim_time_s", "wall_time_s")
 SUMMARY_KEYS = ("seed", "mode", "transport", "sim_time_s", "wall_time_s", "real_time_factor",
                 "status", "error", "collided", "collisions", "min_clearance_m",
-                "distance_travelled_m", "links", "monitor", "tracking", "content_hash")
+                "distance_travelled_m", "links", "monitor", "tracking", "versions",
+                "content_hash")
 
 
 def tracking_errors(truth: list[tuple[float, float, float, float]],
@@ -153,6 +156,7 @@ class SummaryBuilder:
             "monitor": monitor_summary(config.monitor, self.holds, self.samples),
             "tracking": {f"rms_{k}": _rms([e[i] for e in errors])
                          for i, k in enumerate(("xe", "ye", "te"), start=1)},
+            "versions": versions(),
             "content_hash": content_hash,
         }
         assert tuple(summary) == SUMMARY_KEYS

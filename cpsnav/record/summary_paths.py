@@ -16,7 +16,8 @@ from cpsnav.record.summary import LINK_FIELDS, SummaryBuilder
 _TIMING = {"mode": "lockstep", "transport": "inproc", "sim_time_s": 0.0, "wall_time_s": 0.0}
 
 
-def _template(config: ScenarioConfig) -> dict[str, Any]:
+def template(config: ScenarioConfig) -> dict[str, Any]:
+    """The summary of an empty run of `config`: every key, its links the scenario's edges."""
     summary = SummaryBuilder().build(config, "completed", None, _TIMING, "")
     summary["links"] = {e.label: dict.fromkeys(LINK_FIELDS, 0) for e in config.graph.edges}
     return summary
@@ -37,7 +38,7 @@ def _walk(node: Any, path: str) -> Any:
 def check_path(path: str, config: ScenarioConfig) -> None:
     """ConfigError unless `path` names a value in the summaries of `config`'s runs."""
     try:
-        _walk(_template(config), path)
+        _walk(template(config), path)
     except (KeyError, ConfigError) as e:
         raise ConfigError(f"summary path {e.args[0]}") from e
 
