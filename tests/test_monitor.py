@@ -10,8 +10,11 @@ from numpy.testing import assert_allclose
 
 from cpsnav import api
 from cpsnav.config import MonitorConfig
+from cpsnav.messages import Reference, Truth
 from cpsnav.model import unicycle_step
+from cpsnav.nodes import make_node
 from cpsnav.record.read import read_run
+from cpsnav.runtime.mock import MockBus, delivery
 from cpsnav.stability import Condition, reaching_conditions, signed_conditions
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs" / "paper"
@@ -194,3 +197,18 @@ def test_a_failure_is_beyond_the_tolerance():
     assert Condition(1.01, 1.0).fails(cfg.eps_abs, cfg.eps_rel)
     assert Condition(2e-9, 0.0).fails(cfg.eps_abs, cfg.eps_rel)
     assert Condition(0.2, 0.5).margin == pytest.approx(0.3)
+
+
+def test_a_hold_whose_arrival_the_monitor_never_saw_is_not_judged():
+    ms = 1_000_000
+    node = make_node("monitor", api.load_scenario(CONFIGS / "fig20_burst_loss.yaml"))
+    bus = MockBus(node)
+    ref = Reference(0.0, 0.0, 0.0, 0.0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.2, 0.0)
+
+    def truth(t):  # the command of 0.0 s arrived at 0.01 s; that sample was lost
+        return Truth(t, 0.2 * t, 0.0, 0.0, 0.2, 0.0, 0.01, 0.0, 0.2, 0.0, False, math.inf)
+
+    out = bus.step(30 * ms, [delivery("reference", ref), delivery("truth", truth(0.02))])
+    out += bus.step(40 * ms, [delivery("truth", truth(0.03))])
+    assert node.missed_holds == 1
+    assert [e.msg.judged for e in out] == [False, False]  # watched, not judged

@@ -102,7 +102,7 @@ class MonitorNode(PureNode):
         self.loss_after_ns = round(self.config.loss_hold_factor * NS_PER_S / command_hz)
         self.last_step_ns = step_times(ctx.rate_hz, end_ns(config))[-1]
         self.hold: _Hold | None = None
-        self.holds = self.loss_holds = self.missed_holds = 0
+        self.missed_holds = 0
         self._ended: list[HoldTally] = []  # loss holds waiting for their recovery
         self._refs: list[tuple[int, Reference]] = []  # sorted by time
         self._t_truth: int | None = None
@@ -221,12 +221,10 @@ class MonitorNode(PureNode):
             hold.loss = False
         out = self._release(hold)
         if hold.loss:
-            self.loss_holds += 1
             self._ended.append(hold.tally)
         return out
 
     def _open(self, truth: Truth, tau: int, state: "_State | None") -> None:
-        self.holds += 1
         cmd = self._command_state(truth.t_cmd_sent) if to_ns(truth.t_cmd) == tau else None
         if cmd is None or state is None:
             self.missed_holds += 1
