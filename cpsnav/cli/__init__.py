@@ -9,11 +9,11 @@ from cpsnav.errors import ConfigError, CpsnavError
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from cpsnav.cli import channel, config, demo, paper, report, run, sweep
+    from cpsnav.cli import channel, config, demo, diff, paper, report, run, sweep, verify
 
     parser = argparse.ArgumentParser(prog="cpsnav", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    for group in (run, sweep, config, report, demo, paper, channel):
+    for group in (run, verify, diff, sweep, config, report, demo, paper, channel):
         group.register(sub)
     return parser
 
