@@ -24,6 +24,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/channel_speed.py
 	$(PY) benchmarks/shim_overhead.py
 	$(PY) benchmarks/graph_speed.py
+	$(PY) benchmarks/sweep_speed.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
