@@ -166,7 +166,7 @@ def apply_overrides(
     out = copy.deepcopy(dict(data))
     closed = _mappings(out) if complete else {}
     for key, value in assignments:
-        set_value(out, key, value, closed)
+        set_value(out, key, copy.deepcopy(value), closed)  # later keys may edit inside it
     return out
 
 

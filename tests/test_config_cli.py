@@ -322,3 +322,11 @@ def test_section7_scenarios_state_the_papers_set_up():
         config = load_config(path)
         assert config.name == f"section7_{case}" and not config.world.obstacles
         assert path.read_text().startswith("# Paper Section VII, case ")
+
+
+def test_overrides_never_edit_the_values_given():
+    loss = [{"kind": "burst", "length_s": 0.0, "window": [5.0, 15.0]}]
+    key = f"graph.edges[{CMD}].channel.loss"
+    config = load_config(FIG20, [(key, loss), (f"{key}[0].length_s", 2.0)])
+    assert config.graph.edges[CMD].channel.loss[0].length_s == 2.0
+    assert loss[0]["length_s"] == 0.0  # a later key edits a copy, not the caller's list
