@@ -40,9 +40,11 @@ def default_out(config: ScenarioConfig) -> Path:
 def run(config: ScenarioConfig, out: str | os.PathLike | None = None, *,
         seed: int | None = None, transport: Literal["zenoh", "inproc"] | None = None,
         mode: Literal["lockstep", "realtime"] | None = None, duration: float | None = None,
-        status: bool = False) -> Summary:
+        status: bool = False, overwrite: bool = False) -> Summary:
     """Run `config` (with the run fields given replaced) into `out` (default_out if None);
-    the run's Summary. `status`: draw the live status line on stderr."""
+    the run's Summary. `status`: draw the live status line on stderr. A folder that holds a
+    run is replaced, once the new run is written, only with `overwrite` (ConfigError before
+    the run otherwise)."""
     from cpsnav import launch
 
     fields = {"seed": seed, "transport": transport, "mode": mode, "duration_s": duration}
@@ -52,4 +54,5 @@ def run(config: ScenarioConfig, out: str | os.PathLike | None = None, *,
         data["run"] = {**data["run"], **changes}
         config = validate_scenario("<cpsnav.run arguments>", data)
     out_dir = Path(out) if out is not None else default_out(config)
-    return Summary.from_dict(launch.run(config, out_dir, status=status), out_dir)
+    return Summary.from_dict(launch.run(config, out_dir, status=status,
+                                             overwrite=overwrite), out_dir)

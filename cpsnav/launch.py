@@ -1,9 +1,12 @@
 """The launcher behind `cpsnav run` and `cpsnav.run`: one config in, run.mcap and
 summary.json out.
 
-`run(config, out_dir, status=True) -> summary` resolves the scenario's graph (every node
-kind, built-in or user) and dispatches on config.run.transport and config.run.mode.
-The resolved config goes to `<out_dir>/config.json` (any run can be replayed from it).
+`run(config, out_dir, status=True, overwrite=False) -> summary` resolves the scenario's graph
+(every node kind, built-in or user) and dispatches on config.run.transport and
+config.run.mode. The resolved config goes to `<out_dir>/config.json` (any run can be replayed
+from it). The run is written into `<out_dir>.partial-<run id>` and renamed to out_dir once its
+summary is written; an out_dir that holds a run is replaced only with `overwrite`
+(cpsnav.rundir).
 inproc: every node and the recorder in this process (cpsnav.runtime.inproc). zenoh: the
 recorder runs in its own process
 (`python -m agents.recorder`), and every node in one of its own (`python -m agents.node
@@ -26,6 +29,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from cpsnav import rundir
 from cpsnav.atomic import write_bytes_atomic
 from cpsnav.config import ScenarioConfig
 from cpsnav.errors import Interrupted
@@ -101,14 +105,31 @@ class StatusLine:
 
 
 def run(config: ScenarioConfig, out_dir: Path, status: bool = True,
-        probe: bool = False) -> dict[str, Any]:
+        probe: bool = False, overwrite: bool = False) -> dict[str, Any]:
     """Run the scenario; write run.mcap and summary.json into out_dir; return the summary.
-    `probe` (Zenoh, lockstep): the agents send a raw Zenoh probe before each batch, and the
-    summary gives their one-way latency beside the bus hops' (benchmarks/graph_speed.py)."""
-    graph, factory = node_factory(config)
+    The run is written into a partial folder beside out_dir and moved into place once its
+    summary is written (cpsnav.rundir); ConfigError before anything starts if out_dir holds
+    a run and `overwrite` is not given. `probe` (Zenoh, lockstep): the agents send a raw
+    Zenoh probe before each batch, and the summary gives their one-way latency beside the
+    bus hops' (benchmarks/graph_speed.py)."""
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    rundir.check_free(out_dir, overwrite)
+    graph, factory = node_factory(config)
     run_id = os.urandom(6).hex()
+    with rundir.Staging(out_dir, run_id) as stage:
+        previous = signals.install()
+        try:
+            summary = _record(config, graph, factory, stage.path, run_id, status, probe)
+            stage.commit(overwrite)  # signals still held: the run is moved in whole
+        finally:
+            signals.restore(previous)
+    return summary
+
+
+def _record(config: ScenarioConfig, graph: Graph, factory, out_dir: Path, run_id: str,
+            status: bool, probe: bool) -> dict[str, Any]:
+    """Run the scenario into out_dir (config.json, run.mcap, summary.json); the summary.
+    SIGINT and SIGTERM (installed by the caller) are held from the shutdown on."""
     meta = {"transport": config.run.transport, "mode": config.run.mode, "run_id": run_id}
     config_path = out_dir / "config.json"  # every run's: `cpsnav verify DIR` replays it
     write_bytes_atomic(config_path, config.model_dump_json(by_alias=True, indent=2).encode())
@@ -120,7 +141,6 @@ def run(config: ScenarioConfig, out_dir: Path, status: bool = True,
     timing: dict[str, Any] = {"mode": config.run.mode, "transport": config.run.transport,
                               "run_id": run_id}
     outcome = ("aborted", "did not start")
-    previous = signals.install()
     try:
         if config.run.transport == "inproc":
             outcome = _run_inproc(graph, factory, config.run.mode, recorder, line, timing)
@@ -135,13 +155,10 @@ def run(config: ScenarioConfig, out_dir: Path, status: bool = True,
                 timing["control_period_jitter_ms"] = _controller_jitter(graph, timing)
     finally:
         signals.hold()  # finish writing whatever happens now
-        try:
-            line.close()
-            timing.setdefault("sim_time_s", recorder.status().get("sim_time_s", 0.0))
-            timing.setdefault("wall_time_s", time.monotonic() - line.start)
-            summary = recorder.finish(outcome[0], outcome[1], timing)
-        finally:
-            signals.restore(previous)
+        line.close()
+        timing.setdefault("sim_time_s", recorder.status().get("sim_time_s", 0.0))
+        timing.setdefault("wall_time_s", time.monotonic() - line.start)
+        summary = recorder.finish(outcome[0], outcome[1], timing)
     return summary
 
 

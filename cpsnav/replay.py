@@ -8,7 +8,6 @@ hashes; when they differ, it compares the two run.mcap files (cpsnav.record.dive
 """
 
 import json
-import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -90,15 +89,11 @@ def version_warnings(recorded: dict[str, str]) -> list[str]:
             for name in sorted(recorded) if recorded[name] != now[name]]
 
 
-def _fresh_out(run_dir: Path, out: Path) -> Path:
-    """`out`, removed if it is a run's folder (or empty); ConfigError if it is the run's own
-    folder, holds it, or holds anything else."""
+def _rerun_out(run_dir: Path, out: Path) -> Path:
+    """`out`; ConfigError if it is the run's own folder or holds it (a run's folder there is
+    replaced once the rerun is written, anything else refused: cpsnav.rundir)."""
     if out.resolve() in (run_dir.resolve(), *run_dir.resolve().parents):
         raise ConfigError(f"{out}: the rerun would replace the run it verifies ({run_dir})")
-    if out.exists():
-        if any(out.iterdir()) and not any((out / n).exists() for n in (MCAP_NAME, SUMMARY_NAME)):
-            raise ConfigError(f"{out}: exists and is not a run's folder; not replaced")
-        shutil.rmtree(out)
     return out
 
 
@@ -114,9 +109,9 @@ def verify(run_dir: str | Path, *, transport: Literal["inproc", "zenoh"] | None 
     if warn is not None:
         for line in warnings:
             warn(line)
-    out_dir = _fresh_out(run_dir, Path(out) if out is not None else run_dir / VERIFY_DIR)
+    out_dir = _rerun_out(run_dir, Path(out) if out is not None else run_dir / VERIFY_DIR)
     rerun = api.run(config, out_dir, transport=transport or summary.get("transport"),
-                    mode=mode or summary.get("mode"), status=status)
+                    mode=mode or summary.get("mode"), status=status, overwrite=True)
     stored = summary["content_hash"]
     equal = rerun.content_hash == stored
     recorded = (run_dir / MCAP_NAME).exists()

@@ -207,7 +207,7 @@ def launch(monkeypatch):
     stub.calls = []
     stub.result = {}
 
-    def run(config, out_dir, status=True):
+    def run(config, out_dir, status=True, overwrite=False):
         stub.calls.append((config, out_dir))
         return {**SUMMARY, **stub.result}
 

@@ -20,6 +20,7 @@ from mcap.reader import make_reader
 from cpsnav.config import ScenarioConfig
 from cpsnav.errors import MessageError, RecorderFailure
 from cpsnav.launch import run
+from cpsnav.rundir import PARTIAL
 from cpsnav.runtime import wire
 
 OUTAGE = (1.0, 2.0)  # s, commands sent in [1, 2) are lost
@@ -191,20 +192,26 @@ def _wait_for(predicate, timeout_s: float):
     raise AssertionError("timed out")
 
 
+def _partial(out: Path) -> Path:
+    """The folder a run into `out` writes in until it ends (cpsnav.rundir)."""
+    return _wait_for(lambda: next(out.parent.glob(f"{out.name}{PARTIAL}*"), None), 60)
+
+
 def _kill_mid_run(tmp_path: Path, victim: str, run_it):
     """Start `run_it()` (a 60 s Zenoh run into tmp_path) in a thread, SIGKILL the process
     `victim` once data is on disk, wait for the run to end; what `run_it` returned."""
     result = {}
     worker = threading.Thread(target=lambda: result.update(out=run_it()))
     worker.start()
-    pids = _wait_for(lambda: (p := _run_pids(tmp_path / "config.json")) and len(p) == 6 and p,
+    partial = _partial(tmp_path)
+    pids = _wait_for(lambda: (p := _run_pids(partial / "config.json")) and len(p) == 6 and p,
                      30)
-    _wait_for(lambda: (tmp_path / "run.mcap").exists(), 30)
+    _wait_for(lambda: (partial / "run.mcap").exists(), 30)
     time.sleep(1.0)
     os.kill(pids[victim], signal.SIGKILL)
     worker.join(60)
     assert not worker.is_alive()
-    assert not _run_pids(tmp_path / "config.json")  # the others were shut down
+    assert not _run_pids(partial / "config.json")  # the others were shut down
     return result["out"]
 
 
@@ -226,6 +233,7 @@ def test_a_dead_recorder_stops_the_run_and_says_so(tmp_path):
 
     error = _kill_mid_run(tmp_path, "recorder", run_it)
     assert "recorder process exited" in error and "SIGKILL" in error
+    assert not any(tmp_path.iterdir())  # no summary: the run stays in its partial folder
 
 
 def test_sigint_to_cpsnav_run_keeps_a_readable_recording(tmp_path):
@@ -237,10 +245,11 @@ def test_sigint_to_cpsnav_run_keeps_a_readable_recording(tmp_path):
         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
     )
     try:
-        _wait_for(lambda: len(_run_pids(out / "config.json")) == 6, 60)
+        partial = _partial(out)
+        _wait_for(lambda: len(_run_pids(partial / "config.json")) == 6, 60)
         # Interrupt once the recorder has flushed simulated data (not just the file header):
         # under load the agents may take seconds to come up after the file appears.
-        mcap = out / "run.mcap"
+        mcap = partial / "run.mcap"
         _wait_for(lambda: mcap.exists() and mcap.stat().st_size > 50_000, 60)
         proc.send_signal(signal.SIGINT)
         _, stderr = proc.communicate(timeout=60)
@@ -255,7 +264,7 @@ def test_sigint_to_cpsnav_run_keeps_a_readable_recording(tmp_path):
     with open(out / "run.mcap", "rb") as f:
         topics = {channel.topic for _, channel, _ in make_reader(f).iter_messages()}
     assert len(topics) > 3
-    assert not _run_pids(out / "config.json")
+    assert not _run_pids(partial / "config.json") and not partial.exists()
 
 
 def test_realtime_over_zenoh_reports_latency(tmp_path):

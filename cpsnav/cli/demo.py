@@ -11,7 +11,8 @@ FIG20 = Path(__file__).resolve().parents[2] / "configs" / "paper" / "fig20_burst
 
 
 def run_demo(out: Path, scenario: Path = FIG20) -> dict:
-    """Write every reproduction under `out/paper`, the run under `out/fig20`; return summaries."""
+    """Write every reproduction under `out/paper`, the run under `out/fig20` (replacing an
+    earlier demo's); return summaries."""
     from cpsnav.paper import fuzzy, sim, wall
     from cpsnav.record.report import write_report
 
@@ -21,7 +22,8 @@ def run_demo(out: Path, scenario: Path = FIG20) -> dict:
         summary[f"paper_{name}"] = module.run(out / "paper")
     run_dir = out / "fig20"
     print(f"[demo] {scenario.name} over Zenoh, lockstep -> {run_dir}", flush=True)
-    summary["fig20"] = api.run(api.load_scenario(scenario), run_dir, status=True).data
+    summary["fig20"] = api.run(api.load_scenario(scenario), run_dir, status=True,
+                              overwrite=True).data
     figures = write_report(run_dir)
     print(f"[demo] report: {len(figures)} figures in {figures[0].parent}", flush=True)
     return summary

@@ -1,8 +1,9 @@
 """`cpsnav run CONFIG`: run a scenario as a process graph and record it (cpsnav.api.run).
 
-Everything is validated before anything starts: a config error, a malformed --expect or a
-path no summary has exits with status 2 and names the file, the field path and the value; a
-run that does not complete, or whose expectations fail (a table says which), exits 1.
+Everything is validated before anything starts: a config error, a malformed --expect, a
+path no summary has or an --out that holds a run (without --overwrite) exits with status 2
+and names the file, the field path and the value (or the folder and the flag); a run that
+does not complete, or whose expectations fail (a table says which), exits 1.
 """
 
 import argparse
@@ -60,7 +61,7 @@ def _run(args: argparse.Namespace) -> int:
     expectations = expect.parse_all(texts)
     expect.check(expectations, config)  # before anything starts: exit 2
     out_dir = Path(args.out) if args.out else api.default_out(config)
-    summary = api.run(config, out_dir, status=True)
+    summary = api.run(config, out_dir, status=True, overwrite=args.overwrite)
     print(format_summary(summary.data, out_dir))
     if not expectations:
         return 0 if summary.completed else 1
@@ -78,6 +79,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, metavar="S", dest="duration_s",
                    help="override run.duration_s")
     p.add_argument("--out", help="output folder (default: out/runs/<name>-seed<seed>)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the run already in the output folder (once the new run is "
+                        "written; without it, an occupied folder exits 2)")
     add_set(p)
     p.add_argument("--expect", action="append", metavar="EXPR",
                    help="what must hold, e.g. 'collided == false' or 'min_clearance_m > 0.1 "
