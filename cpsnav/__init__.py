@@ -1,7 +1,7 @@
 """cpsnav: a networked cyber-physical-system emulator for a vision-guided P3-DX.
 
 The Python API (cpsnav.api): `cpsnav.load_scenario(path, sets=[...])`,
-`cpsnav.run(config, out=None, *, seed, transport, mode, duration) -> Summary`. They are
+`cpsnav.run(config, out=None, *, seed, transport, mode, duration, overwrite) -> Summary`. They are
 imported on first use, so importing a part of cpsnav never loads the whole.
 """
 
