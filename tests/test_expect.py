@@ -75,8 +75,8 @@ def test_an_unknown_path_exits_2_before_the_run_starts(tmp_path, capsys, text, w
 
 
 def test_exit_0_when_every_expectation_holds_1_when_one_fails(tmp_path, capsys):
-    run = ["run", str(FIG20), "--transport", "inproc", "--duration", "6", "--out",
-           str(tmp_path / "run")]
+    run = ["run", str(FIG20), "--transport", "inproc", "--duration", "6", "--overwrite",
+           "--out", str(tmp_path / "run")]
     assert main([*run, "--expect", "collided == false",
                  "--expect", f"{CMD}.max_burst >= 20 and monitor.loss_hold_count == 1"]) == 0
     assert "PASS  monitor.loss_hold_count == 1" in capsys.readouterr().out
