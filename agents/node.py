@@ -43,7 +43,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     node = make(args.name)
     try:
-        return serve(graph, args.name, node, args.connect, args.prefix, args.mode, args.probe)
+        return serve(graph, args.name, node, args.connect, args.prefix, args.mode,
+                     config.sensor.width * config.sensor.height, args.probe)
     except MessageError as e:
         log.error("%s: malformed message on the bus: %s", args.name, e)
         return 1

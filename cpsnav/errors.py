@@ -17,6 +17,14 @@ class MessageError(CpsnavError, ValueError):
     """A message on the wire could not be decoded."""
 
 
+class Rejected(MessageError):
+    """A received message failed a receiver's check; `reason` names the check (a count key)."""
+
+    def __init__(self, reason: str, detail: str):
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+
+
 class ContractError(CpsnavError, TypeError):
     """A node broke the node protocol: step order, an unknown port, a wrong message type."""
 

@@ -232,6 +232,12 @@ _FIELDS = {tag: tuple(f.name for f in fields(cls)) for tag, cls in TYPES.items()
 _SHAPE = struct.Struct("<HH")
 
 
+def max_bytes(cls: type, pixels: int) -> int:
+    """The largest encoding of a `cls` message; a DepthFrame's of `pixels` pixels."""
+    size = _STRUCTS[cls.TAG].size
+    return size + _SHAPE.size + 2 * pixels if cls is DepthFrame else size
+
+
 def encode(msg: Message) -> bytes:
     """Bytes of `msg`: tag, fixed fields, then the depth array for a DepthFrame."""
     packer = _STRUCTS[msg.TAG]

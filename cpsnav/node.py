@@ -53,6 +53,11 @@ def step_times(rate_hz: float, end_ns: int) -> list[int]:
     return [t for t in (step_time(rate_hz, k) for k in range(n)) if t <= end_ns]
 
 
+def final_progress(rate_hz: float, end_ns: int) -> int:
+    """The time of the first step after end_ns: the progress of a node that has finished."""
+    return step_time(rate_hz, len(step_times(rate_hz, end_ns)))
+
+
 def seconds(t_ns: int) -> float:
     return t_ns / NS_PER_S
 

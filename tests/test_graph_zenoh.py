@@ -127,13 +127,15 @@ def test_an_agent_times_probes_and_drops_and_counts_malformed_ones():
     from cpsnav.node import spec_of
     from cpsnav.nodes import make_node
     from cpsnav.runtime.agent import Agent
+    from cpsnav.runtime.inbound import MessageCheck
     from cpsnav.zenoh_session import open_session
 
     config = scenario(3)
     node = make_node("controller", config)
     with open_session() as session:
-        agent = Agent(session, node, "controller", spec_of(type(node)), "t/probe", 3,
-                      ["guidance", "plant"], probe=True)
+        spec = spec_of(type(node))
+        agent = Agent(session, node, "controller", spec, "t/probe", 3,
+                      MessageCheck(spec, 10**9, 1), ["guidance", "plant"], probe=True)
         try:
             sent = time.monotonic_ns()
             agent._on_probe(_Sample("t/probe/probe/plant/batch", wire.PROBE.pack(sent)))

@@ -10,6 +10,7 @@ from test_lockstep import drive, fake_nodes, lossy_config
 
 from channel.records import FateRecord
 from cpsnav import messages as m
+from cpsnav.errors import Rejected
 from cpsnav.nodes import resolve_graph
 from cpsnav.runtime import wire
 from cpsnav.runtime.agent import BULK_NS, Pending
@@ -56,7 +57,7 @@ def drive_peers(config, pick_seed: int, max_batch: dict | None = None):
         if choice >= len(nodes):
             src, dst = busy_links[choice - len(nodes)]
             head, payloads = links[(src, dst)].popleft()
-            scheds[dst].receive(src, head, payloads)
+            scheds[dst].receive(src, head, payloads, _read)
             idle = 0
             continue
         node = list(nodes)[choice]
@@ -102,6 +103,10 @@ def test_peers_give_the_central_schedulers_content_in_any_order(pick_seed):
     assert sum(len(inbox) for _, _, inbox in log) > 500
 
 
+def _read(port: str, data: bytes, t_ns: int) -> m.Message:
+    return m.decode(data)
+
+
 def test_progress_and_batches_follow_the_step_times():
     config = lossy_config(0.3)
     plant = PeerSchedule(resolve_graph(config), "plant", max_batch=4)
@@ -109,7 +114,7 @@ def test_progress_and_batches_follow_the_step_times():
         "controller", "monitor", "sensor"]
     assert [t for t, _ in plant.runnable()] == [0]  # the controller has run nothing yet
     assert plant.runnable() == []
-    plant.receive("controller", wire.BatchHeader(100_000_000, 0, [], []), [])
+    plant.receive("controller", wire.BatchHeader(100_000_000, 0, [], []), [], _read)
     assert [t for t, _ in plant.runnable()] == [10_000_000, 20_000_000, 30_000_000, 40_000_000]
     assert plant.progress_ns == 50_000_000 and not plant.finished
 
@@ -118,16 +123,16 @@ def test_misuse_is_an_error():
     config = lossy_config(0.3)
     sensor = PeerSchedule(resolve_graph(config), "sensor")
     with pytest.raises(ValueError, match="does not feed this node"):
-        sensor.receive("guidance", wire.BatchHeader(0, 0, [], []), [])
-    sensor.receive("plant", wire.BatchHeader(50_000_000, 0, [], []), [])
-    with pytest.raises(ValueError, match="went back"):
-        sensor.receive("plant", wire.BatchHeader(40_000_000, 0, [], []), [])
+        sensor.receive("guidance", wire.BatchHeader(0, 0, [], []), [], _read)
+    sensor.receive("plant", wire.BatchHeader(50_000_000, 0, [], []), [], _read)
+    with pytest.raises(Rejected, match="progress"):
+        sensor.receive("plant", wire.BatchHeader(40_000_000, 0, [], []), [], _read)
     assert [t for t, _ in sensor.runnable()] == [0, 33_333_333]
     pose = m.Pose(0.0, 0.0, 0.0, 0.0)
     late = wire.BatchHeader(60_000_000, 0, [wire.Item("pose", 0, 0, 1)],
                             [wire.FateItem(0, 0, 0, 0.0, "delivered", "ideal", 0.0)])
-    with pytest.raises(RuntimeError, match="already ran"):
-        sensor.receive("plant", late, [m.encode(pose)])
+    with pytest.raises(Rejected, match="time: an emit outside"):  # its step already ran
+        sensor.receive("plant", late, [m.encode(pose)], _read)
 
 
 def test_the_monitor_reads_bulks_and_only_nodes_with_a_waiting_downstream_publish_batches():

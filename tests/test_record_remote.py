@@ -5,10 +5,8 @@ import io
 import json
 import os
 import threading
-import time
 
 import numpy as np
-import pytest
 from test_record import TIMING, config, feed, stream
 
 from channel.records import FateRecord
@@ -17,7 +15,6 @@ from cpsnav.launch import RECORDER_COMMAND
 from cpsnav.messages import DepthFrame, encode
 from cpsnav.record import Recorder
 from cpsnav.record.recorder_process import (
-    RecorderFailure,
     RecorderProcess,
     read_batch,
     serve,
@@ -110,7 +107,7 @@ def test_a_malformed_message_is_skipped_and_reported(tmp_path):
     assert summary["status"] == "completed"
 
 
-def test_bulks_from_the_bus_are_recorded_and_a_bad_one_stops_the_run(tmp_path):
+def test_bulks_from_the_bus_are_recorded_and_a_bad_one_is_dropped_and_counted(tmp_path):
     cfg = config()
     ep, prefix = endpoint(free_port()), "cpsnav/test-remote"
     with open_session(listen=[ep]) as session:
@@ -126,10 +123,8 @@ def test_bulks_from_the_bus_are_recorded_and_a_bad_one_stops_the_run(tmp_path):
         remote.flush()
         assert remote.status()["sim_time_s"] == 0.0 and remote.progress_ns == 0
         pub.put(b"", attachment=good.pack())  # the payload is missing
-        with pytest.raises(RecorderFailure, match="plant: bad batch"):
-            deadline = time.monotonic() + 30
-            while time.monotonic() < deadline:
-                remote.check()
-                time.sleep(0.05)
+        remote.flush()
+        remote.check()  # dropped and counted, never fatal
         summary = remote.finish("aborted", "test", TIMING)
     assert summary["links"][cfg.graph.edges[0].label]["delivered"] == 1
+    assert summary["malformed_dropped"] == {"recorder": {"out/plant/bulk": {"time": 1}}}

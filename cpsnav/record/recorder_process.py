@@ -11,11 +11,13 @@ Recorder (cpsnav.record.recorder) on what it receives:
   bulk batches itself (`<prefix>/out/*/bulk`, cpsnav.runtime.wire), records their emits and
   fates, follows every node's progress, and says when every node has run its last step.
 The process answers on stdout, one JSON object a line: its status (about 4 Hz, with the
-progress), `finished`, `flushed` when asked, an `error` (a malformed message: skipped, and
-the run aborts), and the summary at the end. It runs in its own process group (Ctrl-C at
-the terminal reaches the launcher, which finishes the recording) with a lower CPU priority:
-it records in the time the simulation leaves. If the launcher disappears, it finishes the
-file with status aborted.
+progress), `finished`, `flushed` when asked, an `error` (a malformed message from the
+launcher: skipped, and the run aborts), and the summary at the end. A bulk from the bus that
+its node cannot have sent (cpsnav.runtime.inbound: garbage, a progress beyond the node's last
+step) is dropped and counted in the summary's `malformed_dropped`, never fatal. It runs in
+its own process group (Ctrl-C at the terminal reaches the launcher, which finishes the
+recording) with a lower CPU priority: it records in the time the simulation leaves. If the
+launcher disappears, it finishes the file with status aborted.
 """
 
 import argparse
@@ -32,10 +34,12 @@ from pathlib import Path
 from typing import Any
 
 from channel.records import FateRecord
-from cpsnav.errors import MessageError, RecorderFailure
+from cpsnav.errors import MessageError, RecorderFailure, Rejected
 from cpsnav.graph import end_ns
 from cpsnav.messages import Message, decode, encode
-from cpsnav.runtime import wire
+from cpsnav.node import final_progress
+from cpsnav.runtime import inbound, wire
+from cpsnav.runtime.inbound import Drops
 from cpsnav.runtime.procs import SINGLE_THREADED, describe_exit
 
 STATUS_EVERY_S = 0.25
@@ -238,9 +242,15 @@ class _BusFeed:
         from cpsnav.zenoh_session import loopback_config, subscribe_queue
 
         self.recorder, self.out = recorder, out
+        from cpsnav.nodes import resolve_graph
+
+        graph = resolve_graph(config)
         self.edge_names = [e.label for e in config.graph.edges]
         self.end_ns = end_ns(config)
         self.progress = dict.fromkeys(config.graph.nodes, 0)
+        self.final = {n: final_progress(node.rate_hz, self.end_ns)
+                      for n, node in graph.nodes.items()}
+        self.drops = Drops("recorder")
         self.reported = False
         self.session = zenoh.open(loopback_config(connect=[connect]))
         self._sub = subscribe_queue(self.session, wire.out_key(prefix, "*", "bulk"),
@@ -251,14 +261,10 @@ class _BusFeed:
         key, att, payload, _ = received
         node = wire.split_key(key)[0]
         try:
-            head = wire.unpack(att)
-            if not isinstance(head, wire.BatchHeader) or node not in self.progress:
-                raise MessageError(f"unexpected {type(head).__name__}")
-            chunks = wire.split_payload(payload, head.emits)
-            if any(f.emit >= len(chunks) or f.edge >= len(self.edge_names) for f in head.fates):
-                raise MessageError("a fate refers to no emit or edge of the run")
-        except MessageError as e:
-            _reply(self.out, {"error": f"{node}: bad batch on {key}: {e}"})
+            head = inbound.envelope(att, (wire.BatchHeader,))
+            chunks = self._check(node, head, payload)
+        except Rejected as e:  # dropped and counted (the summary's malformed_dropped)
+            self.drops.count(key.split("/", 2)[2], e)
             return
         for item, data in zip(head.emits, chunks, strict=True):
             _record_emit(self.recorder, self.out, node, item.port, item.t_ns, item.seq, data)
@@ -270,6 +276,23 @@ class _BusFeed:
         if not self.reported and min(self.progress.values()) > self.end_ns:
             self.reported = True
             _reply(self.out, {"finished": True, **self.state()})
+
+    def _check(self, node: str, head: wire.BatchHeader, payload: bytes) -> list[bytes]:
+        """The emits' bytes of a bulk of `node`; Rejected if `node` cannot have sent it."""
+        if node not in self.progress:
+            raise Rejected("sender", f"{node} is no node of the run")
+        last, final = self.progress[node], self.final[node]
+        if not last <= head.progress <= final:
+            raise Rejected("progress", f"{head.progress} ns outside [{last}, {final}]")
+        if any(not last <= i.t_ns < head.progress for i in head.emits):
+            raise Rejected("time", f"an emit outside [{last}, {head.progress}) ns")
+        try:
+            chunks = wire.split_payload(payload, head.emits)
+        except MessageError as e:
+            raise Rejected("envelope", str(e)) from e
+        if any(f.emit >= len(chunks) or f.edge >= len(self.edge_names) for f in head.fates):
+            raise Rejected("sender", "a fate refers to no emit or edge of the run")
+        return chunks
 
     def state(self) -> dict[str, Any]:
         return {"status": self.recorder.status(), "progress_ns": min(self.progress.values())}
@@ -320,6 +343,9 @@ def serve(recorder, config, meta: dict[str, Any], inp, out) -> int:
                 elif kind == "finish":
                     _, status, error, timing = call
                     timing = {**timing, "recorder_cpu_s": time.process_time()}
+                    if bus is not None and bus.drops.counts:
+                        timing["malformed_dropped"] = {**timing.get("malformed_dropped", {}),
+                                                       "recorder": bus.drops.counts}
                     _reply(out, {"summary": recorder.finish(status, error, timing)})
                     return 0
             now = time.monotonic()

@@ -1,6 +1,6 @@
 """The generic agent: one node bound to the Zenoh bus, one OS process.
 
-`serve(graph, name, node, connect, prefix, mode)` runs node `name` of `graph` (the entry
+`serve(graph, name, node, connect, prefix, mode, pixels)` runs node `name` of `graph` (the entry
 point is `python -m agents.node --name NAME ...`, which builds the node from the scenario).
 
 The agent opens a loopback peer session connected to the launcher, declares one wildcard
@@ -22,10 +22,13 @@ liveliness token `<prefix>/alive/<name>` (ready).
   step time (cpsnav.node.step_time) with the arrivals since the previous step as
   its inbox; at `stop` it publishes a report (per-port latency, lateness and period jitter
   of its steps).
-Every emit is checked against the node's declared outputs (a wrong port or message type is a
-ContractError naming the node). It leaves on `stop`, SIGINT or SIGTERM, or when the hub's
-token disappears, and always closes its session. An exception in the node ends the process
-with status 1 and a traceback on stderr (the launcher reports it with the node's name).
+Every received message is checked (cpsnav.runtime.inbound): a bad one is dropped and counted
+per key and reason in the report, never fatal; in realtime a delivery whose step time is
+ahead of the run's clock is one. Every emit is checked against the node's declared outputs
+(a wrong port or message type is a ContractError naming the node). It leaves on `stop`,
+SIGINT or SIGTERM, or when the hub's token disappears, and always closes its session. An
+exception in the node ends the process with status 1 and a traceback on stderr (the
+launcher reports it with the node's name).
 """
 
 import logging
@@ -37,11 +40,12 @@ import time
 import numpy as np
 import zenoh
 
-from cpsnav.errors import MessageError, ProtocolError
+from cpsnav.errors import MessageError, ProtocolError, Rejected
 from cpsnav.graph import Graph
-from cpsnav.messages import decode, encode
+from cpsnav.messages import encode
 from cpsnav.node import NS_PER_S, Delivery, Node, NodeSpec, check_emit, step_time
-from cpsnav.runtime import wire
+from cpsnav.runtime import inbound, wire
+from cpsnav.runtime.inbound import Drops, MessageCheck
 from cpsnav.runtime.peer import PeerSchedule
 from cpsnav.seeding import named_rng
 from cpsnav.zenoh_session import (
@@ -94,9 +98,11 @@ class Agent:
     """A node on a session: inbox queue, publishers, token. `close()` when done."""
 
     def __init__(self, session: zenoh.Session, node: Node, name: str, spec: NodeSpec,
-                 prefix: str, seed: int, upstream: list[str] = (), stream: str = "batch",
-                 probe: bool = False):
+                 prefix: str, seed: int, check: MessageCheck, upstream: list[str] = (),
+                 stream: str = "batch", probe: bool = False):
         self.node, self.name, self.spec, self.prefix = node, name, spec, prefix
+        self.check = check
+        self.drops = Drops(name)
         self.rng: np.random.Generator = named_rng(seed, name)
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
         self.stop = threading.Event()
@@ -146,8 +152,8 @@ class Agent:
                           *(sub.undeclare for sub in self._subs))
 
     def _next(self, timeout: float) -> tuple[str, wire.Header, bytes, int] | None:
-        """The next inbox item (key, header, payload, arrival monotonic ns); None on timeout
-        or when stopping."""
+        """The next inbox item (key, header, payload, arrival monotonic ns); None on timeout,
+        when stopping or when the item was dropped (its envelope is not one of its key's)."""
         try:
             item = self.inbox.get(timeout=timeout)
         except queue.Empty:
@@ -157,7 +163,24 @@ class Agent:
             self.stop.set()
             return None
         key, att, payload, arrival = item
-        return key, wire.unpack(att), payload, arrival
+        try:
+            return key, inbound.envelope(att, self._kinds(key)), payload, arrival
+        except Rejected as e:
+            self._drop(key, e)
+            return None
+
+    def _kinds(self, key: str) -> tuple[type, ...]:
+        """The envelopes expected on `key`: the hub's start and stop, realtime deliveries on
+        the other inbox keys, batches on the upstream nodes' keys."""
+        leaf = wire.split_key(key)[1]
+        if not key.startswith(wire.in_key(self.prefix, self.name, "")):
+            return (wire.BatchHeader,)
+        return {"start": (wire.StartHeader,), "stop": (wire.StopHeader,)}.get(
+            leaf, (wire.EmitHeader,))
+
+    def _drop(self, key: str, error: Rejected) -> None:
+        """Count a dropped message under its key (below the run's prefix)."""
+        self.drops.count(key.removeprefix(self.prefix + "/"), error)
 
     def _publish(self, port: str, t_ns: int, msg) -> None:
         """Publish one emit (realtime)."""
@@ -183,22 +206,36 @@ class Agent:
                 continue
             key, head, payload, arrival = item
             if isinstance(head, wire.BatchHeader):
-                src = wire.split_key(key)[0]
-                hops[src].append(arrival - head.sent_ns)
-                sched.receive(src, head, wire.split_payload(payload, head.emits))
+                if self._receive(sched, key, head, payload):
+                    hops[wire.split_key(key)[0]].append(arrival - head.sent_ns)
             elif isinstance(head, wire.StartHeader):
                 started = self._wait_peers(sched.downstream)
             elif isinstance(head, wire.StopHeader):
                 return
             else:
-                raise ProtocolError(f"{self.name}: unexpected {type(head).__name__} on {key}")
+                self._drop(key, Rejected("type", f"{type(head).__name__} in lockstep"))
         report = {"node": self.name, "steps": sched.next, "hop_ns": hops, "busy_ns": busy,
-                  "probe_ns": self.probe_ns, "probes_malformed": self.probes_malformed}
+                  "probe_ns": self.probe_ns, "probes_malformed": self.probes_malformed,
+                  "malformed_dropped": self.drops.counts}
         self.pubs["report"].put(wire.encode_report(report), attachment=wire.ReportHeader().pack())
         while not self.stop.is_set():  # until stop: late batches of upstream nodes are ignored
             item = self._next(_POLL_S)
             if item is not None and isinstance(item[1], wire.StopHeader):
                 return
+
+    def _receive(self, sched: PeerSchedule, key: str, head: wire.BatchHeader,
+                 payload: bytes) -> bool:
+        """Hand the upstream batch on `key` to `sched`; False if it was dropped."""
+        try:
+            try:
+                chunks = wire.split_payload(payload, head.emits)
+            except MessageError as e:
+                raise Rejected("envelope", str(e)) from e
+            sched.receive(wire.split_key(key)[0], head, chunks, self.check)
+        except Rejected as e:
+            self._drop(key, e)
+            return False
+        return True
 
     def _wait_peers(self, downstream: list[str]) -> bool:
         """Wait until the tokens of the downstream nodes and the recorder are seen; False
@@ -257,7 +294,7 @@ class Agent:
         latency: dict[str, list[int]] = {}
         lateness: list[int] = []
         inbox: list[Delivery] = []
-        k = malformed = 0
+        k = 0
         while not self.stop.is_set():
             t_ns = step_time(rate, k)
             due = t0 + t_ns if t_ns <= end_ns else None
@@ -276,20 +313,27 @@ class Agent:
             key, head, payload, arrival = item
             if isinstance(head, wire.EmitHeader):  # a relayed emit of an upstream node
                 port = wire.split_key(key)[1]
-                latency.setdefault(port, []).append(arrival - head.wall_ns)
                 try:
-                    inbox.append(Delivery(port, head.t_ns, head.seq, decode(payload)))
-                except MessageError as e:  # dropped and counted, never fatal
-                    malformed += 1
-                    if malformed == 1:
-                        log.warning("%s: dropped a malformed message on %s: %s", self.name, key, e)
+                    inbox.append(self._delivery(port, head, payload, arrival - t0))
+                except Rejected as e:
+                    self._drop(key, e)
+                    continue
+                latency.setdefault(port, []).append(arrival - head.wall_ns)
             elif isinstance(head, wire.StopHeader):
                 break
             else:
-                raise ProtocolError(f"{self.name}: unexpected {type(head).__name__} on {key}")
+                self._drop(key, Rejected("type", f"{type(head).__name__} after the start"))
         report = {"node": self.name, "steps": k, "latency_ns": latency, "lateness_ns": lateness,
-                  "period_ns": period, "malformed": malformed}
+                  "period_ns": period, "malformed_dropped": self.drops.counts}
         self.pubs["report"].put(wire.encode_report(report), attachment=wire.ReportHeader().pack())
+
+    def _delivery(self, port: str, head: wire.EmitHeader, payload: bytes,
+                  clock_ns: int) -> Delivery:
+        """A relayed emit, checked: its step time must have come on the run's clock
+        (`clock_ns` since t0) when it arrives; Rejected otherwise."""
+        if head.t_ns > clock_ns + inbound.CLOCK_SLACK_NS:
+            raise Rejected("time", f"step time {head.t_ns} ns, ahead of the clock {clock_ns} ns")
+        return Delivery(port, head.t_ns, head.seq, self.check(port, payload, head.t_ns))
 
     def _wait_start(self) -> int | None:
         while not self.stop.is_set():
@@ -301,14 +345,14 @@ class Agent:
                 return head.t0_ns
             if isinstance(head, wire.StopHeader):
                 return None
-            raise ProtocolError(f"{self.name}: {type(head).__name__} on {key} before start")
+            self._drop(key, Rejected("type", f"{type(head).__name__} before the start"))
         return None
 
 
 def serve(graph: Graph, name: str, node: Node, connect: str, prefix: str, mode: str,
-          probe: bool = False) -> int:
+          pixels: int, probe: bool = False) -> int:
     """Bind node `name` of `graph` to the bus at `connect` under `prefix`; run until
-    stopped."""
+    stopped. `pixels`: the size of the scenario's depth images (the bound of a frame)."""
     session = zenoh.open(loopback_config(connect=[connect]))
     agent = None
     try:
@@ -316,8 +360,10 @@ def serve(graph: Graph, name: str, node: Node, connect: str, prefix: str, mode: 
         sched = PeerSchedule(graph, name, batch) if mode == "lockstep" else None
         upstream = [] if sched is None else sorted(sched.progress)
         stream = "batch" if sched is None else sched.stream
-        agent = Agent(session, node, name, graph.nodes[name].spec, prefix, graph.seed,
-                      upstream, stream, probe and sched is not None)
+        spec = graph.nodes[name].spec
+        agent = Agent(session, node, name, spec, prefix, graph.seed,
+                      MessageCheck(spec, graph.end_ns, pixels), upstream, stream,
+                      probe and sched is not None)
         stop = agent.stop
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())

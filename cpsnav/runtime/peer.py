@@ -3,7 +3,8 @@
 State: the node's step times, the next step to run, the progress of each upstream node (the
 time of its first step not yet run, as its last batch said), the deliveries waiting for each
 future step, and the seeded Links of the node's out-edges.
-Inputs: the batches of the upstream nodes (`receive`). Outputs: the steps the node may run
+Inputs: the batches of the upstream nodes (`receive`; a batch its sender cannot have sent
+is refused, cpsnav.runtime.inbound). Outputs: the steps the node may run
 now (`runnable`) with their inboxes, and the fates of its emits (`route`); which stream of
 its upstream nodes it reads (`stream`) and whether it publishes batches at all.
 
@@ -16,12 +17,15 @@ before its progress (batches of one publisher arrive in order), so the inboxes o
 steps are complete and the content is the in-process bus's, bit for bit.
 """
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from channel.link import Link
+from cpsnav.errors import Rejected
 from cpsnav.graph import Graph
-from cpsnav.messages import decode
-from cpsnav.node import NS_PER_S, Delivery
+from cpsnav.messages import Message
+from cpsnav.node import NS_PER_S, Delivery, final_progress
 from cpsnav.runtime import wire
 from cpsnav.runtime.lockstep import StepInboxes
 
@@ -45,6 +49,9 @@ class PeerSchedule:
         self.edge_names = [e.name for e in edges]
         self.inputs = {e.index: e.dst_port for e in edges if e.dst_node == node}
         self.progress = {e.src_node: 0 for e in edges if e.dst_node == node}
+        self.final = {src: final_progress(graph.nodes[src].rate_hz, self.end_ns)
+                      for src in self.progress}
+        self.edge_from = [(e.src_node, e.src_port) for e in edges]
         self.downstream = sorted({e.dst_node for e in edges if e.src_node == node})
         sinks = {e.dst_node for e in edges} - {e.src_node for e in edges}
         # A node no other node waits on (a sink: the monitor) needs no batch at once: it
@@ -87,18 +94,35 @@ class PeerSchedule:
                                            rec.state, rec.t_deliver))
         return fates
 
-    def receive(self, src: str, head: wire.BatchHeader, payloads: list[bytes]) -> None:
+    def receive(self, src: str, head: wire.BatchHeader, payloads: list[bytes],
+                read: Callable[[str, bytes, int], Message]) -> None:
         """An upstream node's batch (`payloads`: its emits' bytes): its progress, and the
-        messages delivered to this node (decoded; MessageError if one is malformed)."""
-        if src not in self.progress:
-            raise ValueError(f"a batch from {src}, which does not feed this node")
-        if head.progress < self.progress[src]:
-            raise ValueError(f"{src}'s progress went back from {self.progress[src]} to "
-                             f"{head.progress} ns")
-        for f in head.fates:
-            port = self.inputs.get(f.edge)
-            if port is None or f.fate != "delivered":
-                continue
+        messages delivered to this node (`read(port, data, t_ns)`: the message, checked).
+        Rejected, and nothing changed, if `src` cannot have sent it."""
+        self._check(src, head)
+        delivered = [(f, self.inputs[f.edge]) for f in head.fates
+                     if f.edge in self.inputs and f.fate == "delivered"]
+        msgs = [read(port, payloads[f.emit], head.emits[f.emit].t_ns) for f, port in delivered]
+        for (f, port), msg in zip(delivered, msgs, strict=True):
             self._inboxes.add(self.next, self.edge_names[f.edge], f.seq, head.emits[f.emit].t_ns,
-                              f.t_deliver, port, decode(payloads[f.emit]))
+                              f.t_deliver, port, msg)
         self.progress[src] = head.progress
+
+    def _check(self, src: str, head: wire.BatchHeader) -> None:
+        """Rejected unless the batch's progress lies between src's last one and its end,
+        its emits between the two, and its fates are on src's edges, delivered in time."""
+        if src not in self.progress:
+            raise Rejected("sender", f"a batch from {src}, which does not feed this node")
+        last, final = self.progress[src], self.final[src]
+        if not last <= head.progress <= final:
+            raise Rejected("progress", f"{src}'s progress {head.progress} ns outside "
+                                       f"[{last}, {final}]")
+        if any(not last <= i.t_ns < head.progress for i in head.emits):
+            raise Rejected("time", f"an emit outside [{last}, {head.progress}) ns")
+        for f in head.fates:
+            if (f.emit >= len(head.emits) or f.edge >= len(self.edge_from)
+                    or self.edge_from[f.edge] != (src, head.emits[f.emit].port)):
+                raise Rejected("sender", f"a fate on edge {f.edge}, emit {f.emit}")
+            if f.fate == "delivered" and not (f.t_deliver is not None and math.isfinite(
+                    f.t_deliver) and f.t_deliver >= f.t_send):
+                raise Rejected("time", f"delivered at {f.t_deliver}, sent at {f.t_send} s")

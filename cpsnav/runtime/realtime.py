@@ -25,7 +25,9 @@ from cpsnav.graph import Graph
 from cpsnav.messages import decode
 from cpsnav.node import NS_PER_S
 from cpsnav.runtime import wire
+from cpsnav.runtime.inbound import CLOCK_SLACK_NS
 from cpsnav.runtime.stats import summarize_ns
+from cpsnav.runtime.zenoh_run import malformed_dropped
 
 START_MARGIN_S = 0.3  # every agent has `start` before step 0
 GRACE_S = 0.2  # after the last step: in-flight messages land
@@ -33,12 +35,11 @@ REPORT_TIMEOUT_S = 3.0
 _POLL_S = 0.05
 
 
-def _emit_time(sample: zenoh.Sample, now: float) -> float:
-    """t_send of a relayed emit: its step time (s), from its envelope."""
-    head = wire.unpack(None if sample.attachment is None else sample.attachment.to_bytes())
-    if not isinstance(head, wire.EmitHeader):
-        raise MessageError(f"expected an emit, got {type(head).__name__}")
-    return head.t_ns / NS_PER_S
+def _check_step(head: wire.EmitHeader, now_s: float, end_ns: int) -> None:
+    """MessageError unless the emit's step time lies in the run and has come on the run's
+    clock (`now_s`): a future-stamped emit would stall its link."""
+    if not 0 <= head.t_ns <= min(end_ns, round(now_s * NS_PER_S) + CLOCK_SLACK_NS):
+        raise MessageError(f"an emit of step {head.t_ns} ns at {now_s:.3f} s")
 
 
 def graph_relay(graph: Graph, session: zenoh.Session, prefix: str, t0_ns: int,
@@ -53,8 +54,17 @@ def graph_relay(graph: Graph, session: zenoh.Session, prefix: str, t0_ns: int,
         for e in graph.edges
     ]
     shim_config = ShimConfig(seed=graph.seed, prefix=prefix, name="relay", links=links)
+
+    def emit_time(sample: zenoh.Sample, now: float) -> float:
+        """t_send of a relayed emit: its step time (s), from its envelope."""
+        head = wire.unpack(None if sample.attachment is None else sample.attachment.to_bytes())
+        if not isinstance(head, wire.EmitHeader):
+            raise MessageError(f"expected an emit, got {type(head).__name__}")
+        _check_step(head, now, graph.end_ns)
+        return head.t_ns / NS_PER_S
+
     return Shim(shim_config, session, on_fate=lambda link, record: fates.put((link, record)),
-                send_time=_emit_time, t0=t0_ns / NS_PER_S)
+                send_time=emit_time, t0=t0_ns / NS_PER_S)
 
 
 def run_realtime(graph: Graph, session: zenoh.Session, prefix: str, recorder,
@@ -65,7 +75,7 @@ def run_realtime(graph: Graph, session: zenoh.Session, prefix: str, recorder,
     t0 = time.monotonic_ns() + round(START_MARGIN_S * NS_PER_S)
     relay = graph_relay(graph, session, prefix, t0, fates)
     relay.start()
-    recording = _Recording(recorder, fates)
+    recording = _Recording(recorder, fates, t0, graph.end_ns)
     try:
         pubs.start_all(t0)
         line.start = t0 / NS_PER_S
@@ -99,20 +109,22 @@ def run_realtime(graph: Graph, session: zenoh.Session, prefix: str, recorder,
 class _Recording:
     """Feeds the recorder from the hub's out subscriber and the relay's fates."""
 
-    def __init__(self, recorder, fates: queue.SimpleQueue):
+    def __init__(self, recorder, fates: queue.SimpleQueue, t0_ns: int, end_ns: int):
         self.recorder = recorder
         self._fates = fates
+        self.t0_ns, self.end_ns = t0_ns, end_ns
         self.reports: dict[str, dict] = {}
         self.malformed = 0
 
     def take(self, item) -> None:
         if item is None:
             return
-        key, att, payload, _ = item
+        key, att, payload, arrival = item
         node, leaf = wire.split_key(key)
         try:
             head = wire.unpack(att)
             if isinstance(head, wire.EmitHeader):
+                _check_step(head, (arrival - self.t0_ns) / NS_PER_S, self.end_ns)
                 msg = decode(payload)
                 self.recorder.on_emit(node, leaf, head.t_ns, head.seq, msg, payload)
             elif isinstance(head, wire.ReportHeader):
@@ -145,5 +157,7 @@ def _figures(graph: Graph, reports: dict[str, dict]) -> dict[str, Any]:
         jitter = [abs(b - a) for a, b in zip(lateness[:-1], lateness[1:], strict=True)]
         steps[node] = {"steps": r.get("steps"), "lateness": summarize_ns(lateness),
                        "period_jitter": summarize_ns(jitter), "period_ms": period / 1e6,
-                       "malformed_dropped": r.get("malformed", 0)}
-    return {"link_latency_ms": latency, "step_timing_ms": steps}
+                       "malformed_dropped": sum(n for counts in r.get(
+                           "malformed_dropped", {}).values() for n in counts.values())}
+    return {"link_latency_ms": latency, "step_timing_ms": steps,
+            "malformed_dropped": malformed_dropped(reports)}

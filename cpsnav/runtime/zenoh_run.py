@@ -21,10 +21,18 @@ from pathlib import Path
 import zenoh
 
 from cpsnav.endpoints import endpoint
-from cpsnav.errors import AgentFailure, BusError, Interrupted, MessageError, RecorderFailure
+from cpsnav.errors import (
+    AgentFailure,
+    BusError,
+    Interrupted,
+    MessageError,
+    RecorderFailure,
+    Rejected,
+)
 from cpsnav.graph import Graph
 from cpsnav.node import NS_PER_S
-from cpsnav.runtime import signals, wire
+from cpsnav.runtime import inbound, signals, wire
+from cpsnav.runtime.inbound import Drops
 from cpsnav.runtime.procs import AgentProcesses
 from cpsnav.runtime.stats import summarize_ns
 from cpsnav.zenoh_session import (
@@ -99,6 +107,7 @@ class LockstepWatch:
         self.inbox = reports
         self.pubs = pubs
         self.reports: dict[str, dict] = {}
+        self.drops = Drops("hub")
 
     @property
     def sim_time_ns(self) -> int:
@@ -125,12 +134,34 @@ class LockstepWatch:
             if item is None:
                 continue
             key, att, payload, _ = item
+            node = wire.split_key(key)[0]
             try:
-                if not isinstance(wire.unpack(att), wire.ReportHeader):
-                    raise MessageError(f"not a report on {key}")
-                self.reports[wire.split_key(key)[0]] = wire.decode_report(payload)
-            except MessageError as e:
-                raise BusError(f"bad sample on {key}: {e}") from e
+                inbound.envelope(att, (wire.ReportHeader,))
+                self.reports[node] = _lockstep_report(node, self.names, payload)
+            except Rejected as e:
+                self.drops.count(key.split("/", 2)[2], e)  # below the prefix cpsnav/<run id>
+
+
+_REPORT_FIELDS = ("hop_ns", "busy_ns", "probe_ns", "probes_malformed", "malformed_dropped")
+
+
+def _lockstep_report(node: str, names: tuple[str, ...], payload: bytes) -> dict:
+    """The report of agent `node`; Rejected if it is not one."""
+    try:
+        report = wire.decode_report(payload)
+    except MessageError as e:
+        raise Rejected("message", str(e)) from e
+    if node not in names or not isinstance(report, dict) or report.get("node") != node or any(
+            f not in report for f in _REPORT_FIELDS):
+        raise Rejected("message", f"not a report of {node}")
+    return report
+
+
+def malformed_dropped(reports: dict[str, dict]) -> dict[str, dict[str, dict[str, int]]]:
+    """The messages each receiver dropped, {receiver: {key: {reason: n}}}, from its report;
+    receivers that dropped none left out."""
+    return {n: r["malformed_dropped"] for n, r in sorted(reports.items())
+            if r.get("malformed_dropped")}
 
 
 def run_zenoh(graph: Graph, mode: str, prefix: str, recorder,
@@ -210,6 +241,8 @@ def _lockstep(graph: Graph, recorder, inbox, pubs, agents, line, timing: dict) -
     if "raw_hop_ms" in timing:
         timing["raw_hop_malformed_dropped"] = sum(r["probes_malformed"] for r in reports.values())
     timing["agent_busy_s"] = {n: r["busy_ns"] / 1e9 for n, r in sorted(reports.items())}
+    timing["malformed_dropped"] = malformed_dropped(
+        {**reports, "hub": {"malformed_dropped": watch.drops.counts}})
     missing = sorted(set(graph.nodes) - set(reports))
     if missing:
         timing["reports_missing"] = missing

@@ -1,0 +1,102 @@
+"""What a receiver accepts from the bus: every received message is checked, a bad one dropped.
+
+Anyone on the run's bus can publish under its prefix, so nothing received is trusted: an
+envelope must unpack (`attachment`: none at all; `envelope`: not one), be of a kind expected
+on its key (`type`); a message must fit its port's `max_bytes` (`size`), decode (`message`),
+be of the port's type (`type`), have a non-empty image (`shape`), finite values (`non_finite`)
+and a t within the run and not after its envelope's step time (`time`); a batch's progress
+must lie within the sender's steps and never go back (`progress`), its emits before that
+progress (`time`) and its fates refer to edges of the sender (`sender`). A failed check is a
+Rejected error; `Drops` counts it per port and reason and logs at most one line per reason
+per second, and the receiver goes on.
+"""
+
+import logging
+import math
+import time
+from dataclasses import fields
+
+from cpsnav.errors import MessageError, Rejected
+from cpsnav.messages import DepthFrame, Message, Truth, decode, max_bytes
+from cpsnav.node import NS_PER_S, NodeSpec
+from cpsnav.runtime import wire
+
+log = logging.getLogger("cpsnav.inbound")
+_LOG_EVERY_S = 1.0
+CLOCK_SLACK_NS = 1_000_000  # realtime: an emit's step time may lead the receiver's clock
+_MAY_BE_INFINITE = {Truth: ("clearance",)}  # no obstacle in sight: infinitely far
+
+
+class Drops:
+    """Dropped messages of receiver `name`, per port and reason."""
+
+    def __init__(self, name: str):
+        self.name = name
+        self.counts: dict[str, dict[str, int]] = {}
+        self._logged: dict[str, float] = {}
+
+    def count(self, port: str, error: Rejected) -> None:
+        by_reason = self.counts.setdefault(port, {})
+        by_reason[error.reason] = by_reason.get(error.reason, 0) + 1
+        now = time.monotonic()
+        if now - self._logged.get(error.reason, -_LOG_EVERY_S) >= _LOG_EVERY_S:
+            self._logged[error.reason] = now
+            log.warning("%s: dropped a message on %s (%s)", self.name, port, error)
+
+
+def envelope(att: bytes, kinds: tuple[type, ...]) -> wire.Header:
+    """The envelope header in `att` if it is one of `kinds`; Rejected otherwise."""
+    if not att:
+        raise Rejected("attachment", "a sample without an envelope header")
+    try:
+        head = wire.unpack(att)
+    except MessageError as e:
+        raise Rejected("envelope", str(e)) from e
+    if not isinstance(head, kinds):
+        raise Rejected("type", f"{type(head).__name__} where it is not expected")
+    return head
+
+
+class MessageCheck:
+    """Checks the messages arriving on the input ports of `spec` in a run ending at end_ns;
+    `pixels`: the scenario's depth image size (a DepthFrame's bound)."""
+
+    def __init__(self, spec: NodeSpec, end_ns: int, pixels: int):
+        self.types = spec.inputs
+        self.limits = {port: max_bytes(cls, pixels) for port, cls in spec.inputs.items()}
+        self.end_ns = end_ns
+
+    def __call__(self, port: str, data: bytes, t_ns: int) -> Message:
+        """The message `data` on `port`, emitted at the step t_ns; Rejected if bad."""
+        if port not in self.types:
+            raise Rejected("type", f"no input port {port!r}")
+        if not 0 <= t_ns <= self.end_ns:
+            raise Rejected("time", f"step time {t_ns} ns outside the run [0, {self.end_ns}]")
+        if len(data) > self.limits[port]:
+            raise Rejected("size", f"{len(data)} bytes, at most {self.limits[port]}")
+        try:
+            msg = decode(data)
+        except MessageError as e:
+            raise Rejected("message", str(e)) from e
+        if type(msg) is not self.types[port]:
+            raise Rejected("type", f"{type(msg).__name__}, expected "
+                                   f"{self.types[port].__name__}")
+        _check_values(msg)
+        if not 0 <= msg.t * NS_PER_S <= t_ns + 1_000:  # 1 us: the float's rounding
+            raise Rejected("time", f"t = {msg.t} s outside [0, its step {t_ns} ns]")
+        return msg
+
+
+def _check_values(msg: Message) -> None:
+    """Rejected unless every field is finite (the exceptions: _MAY_BE_INFINITE) and an image
+    has pixels."""
+    if isinstance(msg, DepthFrame):
+        if msg.depth_mm.size == 0:
+            raise Rejected("shape", f"an empty image {msg.depth_mm.shape}")
+        return
+    unbounded = _MAY_BE_INFINITE.get(type(msg), ())
+    for f in fields(msg):
+        value = getattr(msg, f.name)
+        if isinstance(value, float) and not (math.isfinite(value) or (
+                f.name in unbounded and not math.isnan(value))):
+            raise Rejected("non_finite", f"{type(msg).__name__}.{f.name} = {value}")
