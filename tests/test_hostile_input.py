@@ -20,8 +20,9 @@ LOCKSTEP_S = 30.0  # about 4 s of wall time: the attack lands while the run goes
 REALTIME_S = 4.0
 
 
-def _agent_argv(config_path: Path, timeout_s: float = 60.0) -> list[str]:
-    """The command line of one agent of the run whose config is `config_path`."""
+def _agent_argv(out: Path, timeout_s: float = 60.0) -> list[str]:
+    """The command line of one agent of the run into `out` (it runs in `out`.partial-<id>
+    until it is complete)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         for entry in Path("/proc").iterdir():
@@ -29,7 +30,8 @@ def _agent_argv(config_path: Path, timeout_s: float = 60.0) -> list[str]:
                 argv = (entry / "cmdline").read_bytes().decode().split("\0")
             except OSError:
                 continue
-            if "agents.node" in argv and str(config_path) in argv:
+            if "agents.node" in argv and any(
+                    a.startswith(f"{out}.partial-") and a.endswith("config.json") for a in argv):
                 return argv
         time.sleep(0.05)
     raise AssertionError("no agent of the run appeared")
@@ -46,7 +48,7 @@ def _hostile_run(tmp_path: Path, attack, duration_s: float, *sets: str) -> dict:
         cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)},
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
-        argv = _agent_argv(out / "config.json")
+        argv = _agent_argv(out)
         connect, prefix = (argv[argv.index(flag) + 1] for flag in ("--connect", "--prefix"))
         with open_session(connect=[connect]) as session:
             bus_recorder = ("recorder",) if "run.mode=realtime" not in sets else ()
