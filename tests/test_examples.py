@@ -138,9 +138,10 @@ def broken_kinds(tmp_path, monkeypatch):
     return "cpsnav_test_broken_kinds"
 
 
-def _broken_run(module, cls, out, transport):
-    return _run(LOWPASS, out, transport, sets=[f"graph.nodes.lowpass.kind={module}:{cls}"],
-                duration=1.0)
+def _broken_run(module, cls, tmp_path, transport):
+    """A run into tmp_path/run (tmp_path holds the broken module)."""
+    return _run(LOWPASS, tmp_path / "run", transport,
+                sets=[f"graph.nodes.lowpass.kind={module}:{cls}"], duration=1.0)
 
 
 def test_user_kind_that_raises_aborts_the_run(broken_kinds, tmp_path):
