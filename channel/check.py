@@ -6,6 +6,8 @@ forms of a Gilbert-Elliott spec, a burst's drawn start), the burst-length histog
 theoretical distribution where the model gives one, a text table and a PNG.
 """
 
+import math
+
 import numpy as np
 
 from channel import stats
@@ -13,9 +15,12 @@ from channel.loss import LossModel, build_loss
 from channel.loss.scripted import Burst
 from channel.loss.timed import TimedGilbertElliott
 from channel.specs import LossSpec, TwoForms
+from channel.specs import TimedGilbertElliott as TimedSpec
 from cpsnav.errors import ConfigError
 
 KMAX = 15  # histogram rows shown; longer bursts are pooled
+MAX_N = 10_000_000  # messages a check decides (80 MB of draws)
+MAX_SWITCHES = 10_000_000  # sojourns a timed model may draw for a check
 
 
 def theory_model(model: LossModel, rate_hz: float) -> LossModel:
@@ -47,12 +52,27 @@ def parameters(spec: LossSpec, model: LossModel, sent_s: list[float]) -> dict | 
     return None
 
 
+def check_switches(spec: LossSpec, span_s: float) -> None:
+    """A timed model over `span_s` must draw at most MAX_SWITCHES sojourns (else it would
+    run for hours); ConfigError saying how many it would draw."""
+    if not isinstance(spec, TimedSpec) or math.isinf(spec.mean_good_s):
+        return
+    switches = 2 * span_s / (spec.mean_good_s + spec.mean_bad_s)
+    if switches > MAX_SWITCHES:
+        raise ConfigError(f"--n / --rate-hz span {span_s:.3g} s, about {switches:.3g} state "
+                          f"switches of {spec.kind} (at most {MAX_SWITCHES:.0e}): raise "
+                          f"--rate-hz or lower --n")
+
+
 def run_check(spec: LossSpec, n: int, seed: int, rate_hz: float = 30.0, link: str = "check"):
     """Decide seq 0..n-1 and return (summary dict with "theory", histogram rows)."""
-    if n < 1:
-        raise ConfigError(f"--n must be >= 1, got {n}")
-    if not rate_hz > 0:
-        raise ConfigError(f"--rate-hz must be > 0, got {rate_hz}")
+    if not 1 <= n <= MAX_N:
+        raise ConfigError(f"--n must be in [1, {MAX_N}], got {n}")
+    if seed < 0:
+        raise ConfigError(f"--seed must be >= 0, got {seed}")
+    if not (rate_hz > 0 and math.isfinite(rate_hz)):
+        raise ConfigError(f"--rate-hz must be a finite number > 0, got {rate_hz}")
+    check_switches(spec, (n - 1) / rate_hz)
     model = build_loss(spec, seed, link)
     seqs = np.arange(n, dtype=np.int64)
     lost, _ = model.decide_batch(seqs, seqs / rate_hz)

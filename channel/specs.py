@@ -10,7 +10,9 @@ The two Gilbert-Elliott kinds also take a loss rate and a mean burst (ours, `Two
 """
 
 import math
+import os
 from collections.abc import Mapping
+from pathlib import Path
 from statistics import NormalDist
 from typing import Annotated, Any, ClassVar, Literal
 
@@ -19,6 +21,7 @@ from pydantic import (
     SerializerFunctionWrapHandler,
     TypeAdapter,
     ValidationError,
+    field_validator,
     model_serializer,
     model_validator,
 )
@@ -239,7 +242,7 @@ class TimedGilbertElliott(TwoForms):
     RATE_TYPES = (TypeAdapter(LossRate), TypeAdapter(Seconds))
 
     kind: Literal["timed_gilbert_elliott"] = "timed_gilbert_elliott"
-    mean_good_s: Annotated[float, Field(gt=0)] | None = None
+    mean_good_s: Annotated[float, Field(gt=0, allow_inf_nan=True)] | None = None  # inf: never bad
     mean_bad_s: Seconds | None = None
     loss_rate: LossRate | None = None
     mean_burst_s: Seconds | None = None
@@ -300,6 +303,13 @@ class Trace(Strict):
     intervals: list[Window] | None = None
     path: str | None = None
     beyond: Literal["wrap", "deliver"] = "wrap"
+
+    @field_validator("path")
+    @classmethod
+    def _file_exists(cls, v: str | None) -> str | None:
+        if v is not None and not Path(v).is_file():
+            raise ValueError(f"no trace file {v!r} (from {os.getcwd()})")
+        return v
 
     @model_validator(mode="after")
     def _one_source(self) -> "Trace":

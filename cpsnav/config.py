@@ -338,6 +338,8 @@ class GraphConfig(Strict):
             if edge.label in names:
                 raise ValueError(f"two edges are named {edge.label!r}")
             names.add(edge.label)
+        if not self.edges:
+            raise ValueError("a graph needs at least one edge: with none, no node gets input")
         return self
 
 
@@ -363,6 +365,9 @@ class RecordingConfig(Strict):
     flush_s: PositiveFloat = 1.0
 
 
+SAFE_NAME = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,99}$")  # no '/', not hidden, not '..'
+
+
 class ScenarioConfig(Strict):
     """One scenario: world, robot, components, the process graph, recording and the run."""
 
@@ -376,6 +381,14 @@ class ScenarioConfig(Strict):
     monitor: MonitorConfig = MonitorConfig()
     recording: RecordingConfig = RecordingConfig()
     run: RunConfig = RunConfig()
+
+    @field_validator("name")
+    @classmethod
+    def _safe_for_paths(cls, v: str) -> str:
+        if not SAFE_NAME.match(v):
+            raise ValueError("the name goes into paths (out/runs/<name>-seed<seed>): up to 100 "
+                             "letters, digits, '_', '.', '-', not starting with '.'")
+        return v
 
 
 # --- loading -----------------------------------------------------------------------------

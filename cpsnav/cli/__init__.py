@@ -4,8 +4,21 @@ sub-commands. They call the Python API (cpsnav.api), as a script would."""
 import argparse
 import os
 import sys
+from pathlib import Path
 
 from cpsnav.errors import ConfigError, CpsnavError
+
+
+def out_folder(path: str, flag: str = "--out") -> Path:
+    """The output folder `path`, created (with its parents) and writable; ConfigError if not."""
+    folder = Path(path)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ConfigError(f"{flag} {path}: cannot create the folder: {e.strerror}") from e
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ConfigError(f"{flag} {path}: the folder is not writable")
+    return folder
 
 
 def build_parser() -> argparse.ArgumentParser:

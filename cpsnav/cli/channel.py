@@ -2,9 +2,9 @@
 
 import argparse
 import json
-from pathlib import Path
 
 from channel.specs import LossSpec, parse_loss_spec
+from cpsnav.cli import out_folder
 from cpsnav.configbase import parse_yaml, read_mapping
 from cpsnav.errors import ConfigError
 
@@ -31,7 +31,7 @@ def _check(args: argparse.Namespace) -> int:
     else:
         print(format_report(spec, args.seed, summary, rows))
     if args.out:
-        path = Path(args.out) / f"check_{spec.kind}.png"
+        path = out_folder(args.out) / f"check_{spec.kind}.png"
         plot_histogram(spec, rows, path)
         if not args.json:
             print(f"wrote {path}")

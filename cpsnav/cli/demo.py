@@ -5,6 +5,7 @@ import json
 from pathlib import Path
 
 from cpsnav import api
+from cpsnav.cli import out_folder
 
 HEADLINE = ("loss_hold_count", "failed", "shortest_first_fail_s", "worst_margin")
 FIG20 = Path(__file__).resolve().parents[2] / "configs" / "paper" / "fig20_burst_loss.yaml"
@@ -28,7 +29,7 @@ def run_demo(out: Path, scenario: Path = FIG20) -> dict:
 
 
 def _handle(args: argparse.Namespace) -> int:
-    result = run_demo(Path(args.out))["fig20"]
+    result = run_demo(out_folder(args.out))["fig20"]
     keys = ("status", "collided", "min_clearance_m", "real_time_factor", "content_hash")
     shown = {k: result.get(k) for k in keys}
     monitor = result.get("monitor") or {}

@@ -3,7 +3,8 @@
 import argparse
 import importlib
 import json
-from pathlib import Path
+
+from cpsnav.cli import out_folder
 
 
 def _run(name: str):
@@ -11,9 +12,9 @@ def _run(name: str):
         module = importlib.import_module(f"cpsnav.paper.{name}")
         if name == "sim":
             setup = module.load_section7(args.configs or module.SECTION7_DIR)
-            table = module.run(Path(args.out), setup)
+            table = module.run(out_folder(args.out), setup)
         else:
-            table = module.run(Path(args.out))
+            table = module.run(out_folder(args.out))
         print(json.dumps(table, indent=2))
         return 0
 

@@ -3,11 +3,13 @@
 import argparse
 from pathlib import Path
 
+from cpsnav.cli import out_folder
+
 
 def _report(args: argparse.Namespace) -> int:
     from cpsnav.record.report import write_report
 
-    for path in write_report(Path(args.dir), args.out):
+    for path in write_report(Path(args.dir), args.out and out_folder(args.out)):
         print(path)
     return 0
 

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from cpsnav import api
+from cpsnav.cli import out_folder
 from cpsnav.cli.config import add_set
 from cpsnav.record import expect
 
@@ -59,7 +60,8 @@ def _run(args: argparse.Namespace) -> int:
                                      if args.expect_file else ())]
     expectations = expect.parse_all(texts)
     expect.check(expectations, config)  # before anything starts: exit 2
-    out_dir = Path(args.out) if args.out else api.default_out(config)
+    out_dir = out_folder(args.out) if args.out else out_folder(str(api.default_out(config)),
+                                                                "output folder")
     summary = api.run(config, out_dir, status=True)
     print(format_summary(summary.data, out_dir))
     if not expectations:

@@ -10,6 +10,8 @@ import os
 import sys
 from pathlib import Path
 
+from cpsnav.cli import out_folder
+
 
 def _usage(message: str) -> int:
     print(f"cpsnav sweep: {message}", file=sys.stderr)
@@ -32,9 +34,9 @@ def _sweep(args: argparse.Namespace) -> int:
     from cpsnav.sweep.report import write_sweep_report
     from cpsnav.sweep.run import print_failures, run_sweep
 
-    result = run_sweep(args.file, args.out, workers=args.workers, executor=args.executor,
-                       scheduler=args.scheduler, transport=args.transport, keep=args.keep,
-                       timeout_s=args.timeout)
+    result = run_sweep(args.file, out_folder(args.out), workers=args.workers,
+                       executor=args.executor, scheduler=args.scheduler,
+                       transport=args.transport, keep=args.keep, timeout_s=args.timeout)
     figures = write_sweep_report(result.root)
     runs = len(result.plan.runs)
     print(f"sweep {result.plan.name}: {runs} runs ({result.ran} run now, "
