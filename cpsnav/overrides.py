@@ -48,7 +48,7 @@ def parse_key(key: str) -> KeyPath:
         if item is None:
             path.append(m.group("name"))
         else:
-            path.append(int(item) if item.isdigit() else Label(item.strip()))
+            path.append(int(item) if item.isascii() and item.isdigit() else Label(item.strip()))
         at = m.end()
     if not path:
         raise ConfigError(f"--set {key!r}: empty key")
