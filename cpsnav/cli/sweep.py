@@ -32,8 +32,9 @@ def _sweep(args: argparse.Namespace) -> int:
     if not args.out:
         return _usage("--out DIR is required")
     from cpsnav.sweep.report import write_sweep_report
-    from cpsnav.sweep.run import print_failures, run_sweep
+    from cpsnav.sweep.run import plan_sweep, print_failures, run_sweep
 
+    plan_sweep(args.file, args.transport)  # a bad sweep file creates no folder
     result = run_sweep(args.file, out_folder(args.out), workers=args.workers,
                        executor=args.executor, scheduler=args.scheduler,
                        transport=args.transport, keep=args.keep, timeout_s=args.timeout)
