@@ -15,6 +15,7 @@ from cpsnav.config import ScenarioConfig
 from cpsnav.errors import MessageError
 from cpsnav.nodes import node_factory
 from cpsnav.runtime.agent import serve
+from cpsnav.runtime.lifeline import die_with_launcher
 
 log = logging.getLogger("cpsnav.agent")
 
@@ -33,6 +34,7 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 
 def main(argv: list[str] | None = None) -> int:
+    die_with_launcher()
     args = _parse_args(argv)
     logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
                         format=f"%(asctime)s {args.name} %(levelname)s %(message)s")

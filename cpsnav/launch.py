@@ -175,6 +175,7 @@ def _run_inproc(graph: Graph, factory, mode: str, recorder, line: StatusLine,
         line.stop()
     timing["sim_time_s"] = result.sim_time_s
     timing["wall_time_s"] = result.wall_time_s
+    timing["node_drops"] = result.node_drops
     if result.traceback:
         sys.stderr.write(result.traceback)
     return result.status, result.error

@@ -119,6 +119,17 @@ class Node(ABC):
         """Consume `inbox` (deliveries since the last step) and emit at time t_ns."""
 
 
+def drop_counts(node: Node) -> dict[str, int]:
+    """What node dropped itself: `dropped` (unusable deliveries) and `stale` (older than the
+    message it held), 0 for a kind that counts neither (cpsnav.nodes.base)."""
+    return {"dropped": int(getattr(node, "dropped", 0)), "stale": int(getattr(node, "stale", 0))}
+
+
+def node_drops(counts: dict[str, dict[str, int]]) -> dict[str, dict[str, int]]:
+    """The summary's `node_drops`: {node: drop_counts} of the nodes that dropped any."""
+    return {n: c for n, c in sorted(counts.items()) if any(c.values())}
+
+
 def _ports(cls: type, attr: str) -> dict[str, type]:
     ports = getattr(cls, attr, None)
     if not isinstance(ports, dict):

@@ -90,7 +90,7 @@ def test_an_input_that_ends_early_finishes_the_recording_as_aborted(tmp_path):
     assert code == 1
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["status"] == "aborted"
-    assert "launcher went away" in summary["error"]
+    assert "launcher gone" in summary["error"]
     assert summary["sim_time_s"] > 0
 
 

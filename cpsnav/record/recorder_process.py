@@ -17,7 +17,8 @@ its node cannot have sent (cpsnav.runtime.inbound: garbage, a progress beyond th
 step) is dropped and counted in the summary's `malformed_dropped`, never fatal. It runs in
 its own process group (Ctrl-C at the terminal reaches the launcher, which finishes the
 recording) with a lower CPU priority: it records in the time the simulation leaves. If the
-launcher disappears, it finishes the file with status aborted.
+launcher disappears (its input ends; its stdout may break first), it finishes the file
+with status aborted and the error "launcher gone".
 """
 
 import argparse
@@ -228,8 +229,15 @@ class RecorderProcess:
 
 
 def _reply(out, obj: dict) -> None:
-    out.write(json.dumps(obj, default=str).encode() + b"\n")
-    out.flush()
+    """One line to the launcher; once it is gone (a broken pipe) the lines go to /dev/null,
+    and the recording goes on until its input ends."""
+    try:
+        out.write(json.dumps(obj, default=str).encode() + b"\n")
+        out.flush()
+    except BrokenPipeError:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, out.fileno())
+        os.close(devnull)
 
 
 class _BusFeed:
@@ -353,7 +361,7 @@ def serve(recorder, config, meta: dict[str, Any], inp, out) -> int:
                 _reply(out, bus.state() if bus is not None else {"status": recorder.status()})
                 last_status = now
         s = recorder.status()
-        recorder.finish("aborted", "the launcher went away before the run finished",
+        recorder.finish("aborted", "launcher gone: its pipe closed before the run finished",
                         {"mode": meta.get("mode", "unknown"), "transport": "zenoh",
                          "sim_time_s": s.get("sim_time_s", 0.0), "wall_time_s": 0.0})
         return 1

@@ -43,7 +43,7 @@ import zenoh
 from cpsnav.errors import MessageError, ProtocolError, Rejected
 from cpsnav.graph import Graph
 from cpsnav.messages import encode
-from cpsnav.node import NS_PER_S, Delivery, Node, NodeSpec, check_emit, step_time
+from cpsnav.node import NS_PER_S, Delivery, Node, NodeSpec, check_emit, drop_counts, step_time
 from cpsnav.runtime import inbound, wire
 from cpsnav.runtime.inbound import Drops, MessageCheck
 from cpsnav.runtime.peer import PeerSchedule
@@ -216,7 +216,7 @@ class Agent:
                 self._drop(key, Rejected("type", f"{type(head).__name__} in lockstep"))
         report = {"node": self.name, "steps": sched.next, "hop_ns": hops, "busy_ns": busy,
                   "probe_ns": self.probe_ns, "probes_malformed": self.probes_malformed,
-                  "malformed_dropped": self.drops.counts}
+                  "malformed_dropped": self.drops.counts, "node_drops": drop_counts(self.node)}
         self.pubs["report"].put(wire.encode_report(report), attachment=wire.ReportHeader().pack())
         while not self.stop.is_set():  # until stop: late batches of upstream nodes are ignored
             item = self._next(_POLL_S)
@@ -324,7 +324,8 @@ class Agent:
             else:
                 self._drop(key, Rejected("type", f"{type(head).__name__} after the start"))
         report = {"node": self.name, "steps": k, "latency_ns": latency, "lateness_ns": lateness,
-                  "period_ns": period, "malformed_dropped": self.drops.counts}
+                  "period_ns": period, "malformed_dropped": self.drops.counts,
+                  "node_drops": drop_counts(self.node)}
         self.pubs["report"].put(wire.encode_report(report), attachment=wire.ReportHeader().pack())
 
     def _delivery(self, port: str, head: wire.EmitHeader, payload: bytes,

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from cpsnav.graph import Graph
-from cpsnav.node import NS_PER_S, Emit, Node, check_emit
+from cpsnav.node import NS_PER_S, Emit, Node, check_emit, drop_counts, node_drops
 from cpsnav.runtime.lockstep import Grant, LockstepScheduler
 from cpsnav.runtime.sink import Sink
 from cpsnav.seeding import named_rng
@@ -25,7 +25,8 @@ _sleep = time.sleep
 
 @dataclass
 class RunOutcome:
-    """How a run ended: status, error text (None when completed), times, steps per node."""
+    """How a run ended: status, error text (None when completed), times, steps per node,
+    what the nodes dropped themselves (cpsnav.node.node_drops)."""
 
     status: Literal["completed", "aborted"]
     error: str | None
@@ -33,6 +34,7 @@ class RunOutcome:
     wall_time_s: float
     steps: dict[str, int] = field(default_factory=dict)
     traceback: str | None = None
+    node_drops: dict[str, dict[str, int]] = field(default_factory=dict)
 
 
 class _Run:
@@ -110,6 +112,7 @@ class _Run:
             wall_time_s=_clock() - start,
             steps={} if sched is None else {n: sched.steps_done(n) for n in sched.nodes},
             traceback=tb,
+            node_drops=node_drops({n: drop_counts(node) for n, node in self.nodes.items()}),
         )
 
 

@@ -3,7 +3,8 @@
 Each node runs the command the launcher gives for it (`python -m agents.node --name NAME
 ...`) in its own process group (a Ctrl-C at the terminal reaches the launcher only, which
 then stops the agents in order), single-threaded (SINGLE_THREADED), with its stderr in
-`<out_dir>/logs/<name>.log`. Readiness and death are seen two ways: the liveliness token
+`<out_dir>/logs/<name>.log`, and killed by the kernel when the launcher goes, in start-up
+too (cpsnav.runtime.lifeline). Readiness and death are seen two ways: the liveliness token
 `<prefix>/alive/<name>` (a kill -9 shows within milliseconds) and the process's exit status.
 Shutdown follows ros2 launch: a stop message, then SIGINT, SIGTERM and SIGKILL, each with a
 timeout.
@@ -17,7 +18,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from cpsnav.errors import AgentFailure
-from cpsnav.runtime import wire
+from cpsnav.runtime import lifeline, wire
 from cpsnav.zenoh_session import TokenWatch
 
 _TAIL_LINES = 8
@@ -57,7 +58,8 @@ class AgentProcesses:
             with open(self.log_dir / f"{name}.log", "wb") as err:
                 self.procs[name] = subprocess.Popen(
                     command, stdin=subprocess.DEVNULL, stdout=err, stderr=err,
-                    process_group=0, env={**os.environ, **SINGLE_THREADED},
+                    process_group=0,
+                    env={**os.environ, **SINGLE_THREADED, **lifeline.launcher_env()},
                 )
 
     def _alive_names(self) -> set[str]:

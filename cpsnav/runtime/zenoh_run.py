@@ -30,7 +30,7 @@ from cpsnav.errors import (
     Rejected,
 )
 from cpsnav.graph import Graph
-from cpsnav.node import NS_PER_S
+from cpsnav.node import NS_PER_S, node_drops
 from cpsnav.runtime import inbound, signals, wire
 from cpsnav.runtime.inbound import Drops
 from cpsnav.runtime.procs import AgentProcesses
@@ -142,7 +142,8 @@ class LockstepWatch:
                 self.drops.count(key.split("/", 2)[2], e)  # below the prefix cpsnav/<run id>
 
 
-_REPORT_FIELDS = ("hop_ns", "busy_ns", "probe_ns", "probes_malformed", "malformed_dropped")
+_REPORT_FIELDS = ("hop_ns", "busy_ns", "probe_ns", "probes_malformed", "malformed_dropped",
+                  "node_drops")
 
 
 def _lockstep_report(node: str, names: tuple[str, ...], payload: bytes) -> dict:
@@ -162,6 +163,12 @@ def malformed_dropped(reports: dict[str, dict]) -> dict[str, dict[str, dict[str,
     receivers that dropped none left out."""
     return {n: r["malformed_dropped"] for n, r in sorted(reports.items())
             if r.get("malformed_dropped")}
+
+
+def reported_node_drops(reports: dict[str, dict]) -> dict[str, dict[str, int]]:
+    """The summary's `node_drops` from the agents' reports (a report without them: none)."""
+    counts = {n: r.get("node_drops") for n, r in reports.items()}
+    return node_drops({n: c for n, c in counts.items() if isinstance(c, dict)})
 
 
 def run_zenoh(graph: Graph, mode: str, prefix: str, recorder,
@@ -243,6 +250,7 @@ def _lockstep(graph: Graph, recorder, inbox, pubs, agents, line, timing: dict) -
     timing["agent_busy_s"] = {n: r["busy_ns"] / 1e9 for n, r in sorted(reports.items())}
     timing["malformed_dropped"] = malformed_dropped(
         {**reports, "hub": {"malformed_dropped": watch.drops.counts}})
+    timing["node_drops"] = reported_node_drops(reports)
     missing = sorted(set(graph.nodes) - set(reports))
     if missing:
         timing["reports_missing"] = missing
