@@ -20,7 +20,7 @@ Measurements in the summary (wall clock, never hashed): zenoh runs add startup_s
 recorder_cpu_s; zenoh lockstep bus_hop_ms and bus_hop_ms_by_link (one-way latency of each
 batch to each downstream agent), agent_busy_s and, with `probe`, raw_hop_ms(_by_link) and
 raw_hop_malformed_dropped; zenoh realtime link_latency_ms, step_timing_ms and
-control_period_jitter_ms.
+control_period_jitter_ms; every run node_drops (what nodes dropped themselves, cpsnav.node).
 """
 
 import os
