@@ -10,8 +10,9 @@ summary is written; an out_dir that holds a run is replaced only with `overwrite
 inproc: every node and the recorder in this process (cpsnav.runtime.inproc). zenoh: the
 recorder runs in its own process
 (`python -m agents.recorder`), and every node in one of its own (`python -m agents.node
---name NAME`) under the run's own key prefix `cpsnav/<run id>`, so runs at once never hear
-each other (cpsnav.runtime.zenoh_run). An agent that dies, Ctrl-C (SIGINT) or SIGTERM end
+--name NAME`) under the run's own key prefix `cpsnav/<run id>` (32 random hex digits), so
+runs at once never hear each other; only the run's own processes, which hold its credentials,
+are on its bus (cpsnav.runtime.zenoh_run). An agent that dies, Ctrl-C (SIGINT) or SIGTERM end
 the run with status "aborted" and an error naming the cause; what was recorded is kept. A
 live status line (~4 Hz, `\\r`) on stderr shows sim time, real-time factor, losses and the
 monitor's state.
@@ -23,7 +24,7 @@ raw_hop_malformed_dropped; zenoh realtime link_latency_ms, step_timing_ms and
 control_period_jitter_ms.
 """
 
-import os
+import secrets
 import sys
 import time
 from pathlib import Path
@@ -115,7 +116,7 @@ def run(config: ScenarioConfig, out_dir: Path, status: bool = True,
     out_dir = Path(out_dir)
     rundir.check_free(out_dir, overwrite)
     graph, factory = node_factory(config)
-    run_id = os.urandom(6).hex()
+    run_id = secrets.token_hex(16)  # the key prefix cpsnav/<run id>: not guessable
     with rundir.Staging(out_dir, run_id) as stage:
         previous = signals.install()
         try:

@@ -5,15 +5,24 @@ Every session built here is a peer with multicast scouting off, listening and co
 127.0.0.1 only. Facts this relies on (DESIGN.md): a session with callback subscribers keeps
 the process alive until closed, so `open_session` always closes it, and `close()` can raise
 (a timeout), so the close is guarded.
+
+A run's sessions authenticate each other (Zenoh usrpwd): `run_credentials()` makes the run's
+secret, a file readable by its user only that is both the credentials every session presents
+and the dictionary every session's listener checks. A session without them, or with wrong
+ones, still opens, but no session of the run links with it: it hears and reaches nobody.
 """
 
 import json
 import logging
+import os
+import secrets
 import socket
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from pathlib import Path
 
 import zenoh
 
@@ -21,6 +30,7 @@ from cpsnav.endpoints import check_endpoint, endpoint
 
 log = logging.getLogger(__name__)
 Received = tuple[str, bytes, bytes, int]  # key, attachment, payload, arrival monotonic ns
+AUTH_ENV = "CPSNAV_ZENOH_AUTH"  # an agent's environment: the path of its run's credentials
 
 
 def free_port() -> int:
@@ -30,8 +40,35 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def loopback_config(listen: Sequence[str] = (), connect: Sequence[str] = ()) -> zenoh.Config:
-    """A peer config on 127.0.0.1 with multicast scouting off.
+@contextmanager
+def run_credentials() -> Iterator[Path]:
+    """A new random credentials file, mode 0600 in a private temporary folder, removed at
+    the end: one line `user:password`, a Zenoh usrpwd dictionary of one entry."""
+    with tempfile.TemporaryDirectory(prefix="cpsnav-auth-") as folder:  # mode 0700
+        path = Path(folder) / "credentials"
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(f"cpsnav:{secrets.token_hex(32)}\n")
+        yield path
+
+
+def env_credentials() -> Path | None:
+    """The credentials file named in this process's environment (AUTH_ENV), if any."""
+    value = os.environ.get(AUTH_ENV)
+    return Path(value) if value else None
+
+
+def _insert_auth(conf: zenoh.Config, auth: Path) -> None:
+    """Present the credentials in `auth` and accept only peers that present them."""
+    user, _, password = auth.read_text().strip().partition(":")
+    for key, value in (("user", user), ("password", password), ("dictionary_file", str(auth))):
+        conf.insert_json5(f"transport/auth/usrpwd/{key}", json.dumps(value))
+
+
+def loopback_config(listen: Sequence[str] = (), connect: Sequence[str] = (),
+                    auth: Path | None = None) -> zenoh.Config:
+    """A peer config on 127.0.0.1 with multicast scouting off; with `auth` (a credentials
+    file, `run_credentials`) it links only with peers that present the same credentials.
 
     With no `listen` endpoint the peer still listens, on a port the OS picks: peers that only
     connect to one hub learn each other's locators by gossip and link directly, which they
@@ -44,6 +81,8 @@ def loopback_config(listen: Sequence[str] = (), connect: Sequence[str] = ()) -> 
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("listen/endpoints", json.dumps(listen))
     conf.insert_json5("connect/endpoints", json.dumps(connect))
+    if auth is not None:
+        _insert_auth(conf, auth)
     return conf
 
 
@@ -57,10 +96,10 @@ def close_quietly(session: zenoh.Session) -> None:
 
 @contextmanager
 def open_session(
-    listen: Sequence[str] = (), connect: Sequence[str] = ()
+    listen: Sequence[str] = (), connect: Sequence[str] = (), auth: Path | None = None
 ) -> Iterator[zenoh.Session]:
-    """Open a loopback peer session and always close it."""
-    session = zenoh.open(loopback_config(listen, connect))
+    """Open a loopback peer session (`loopback_config`) and always close it."""
+    session = zenoh.open(loopback_config(listen, connect, auth))
     try:
         yield session
     finally:

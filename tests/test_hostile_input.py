@@ -1,56 +1,34 @@
 """A stranger on the run's bus: garbage and forged messages under a real run's prefix are
 dropped and counted (summary.json malformed_dropped), and the run completes as it would
 have. Each test starts `cpsnav run` as a subprocess, learns the launcher's endpoint and the
-run's prefix from an agent's command line, and publishes on its own loopback session."""
+run's prefix from an agent's command line and the run's credentials from its environment
+(an insider: only the run's own user can read them), and publishes on its own loopback
+session."""
 
 import json
-import os
-import subprocess
-import sys
 import time
 from pathlib import Path
 
+from run_bus import end_run, flag, run_agent, start_run
+
 from cpsnav import messages as m
 from cpsnav.runtime import wire
-from cpsnav.zenoh_session import open_session, wait_for_liveliness
+from cpsnav.zenoh_session import AUTH_ENV, open_session, wait_for_liveliness
 
-ROOT = Path(__file__).resolve().parents[1]
-CONFIG = ROOT / "configs/paper/fig20_burst_loss.yaml"
 LOCKSTEP_S = 30.0  # about 4 s of wall time: the attack lands while the run goes on
 REALTIME_S = 4.0
 
 
-def _agent_argv(out: Path, timeout_s: float = 60.0) -> list[str]:
-    """The command line of one agent of the run into `out` (it runs in `out`.partial-<id>
-    until it is complete)."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        for entry in Path("/proc").iterdir():
-            try:
-                argv = (entry / "cmdline").read_bytes().decode().split("\0")
-            except OSError:
-                continue
-            if "agents.node" in argv and any(
-                    a.startswith(f"{out}.partial-") and a.endswith("config.json") for a in argv):
-                return argv
-        time.sleep(0.05)
-    raise AssertionError("no agent of the run appeared")
-
-
 def _hostile_run(tmp_path: Path, attack, duration_s: float, *sets: str) -> dict:
-    """Run the scenario for duration_s; `attack(session, prefix)` once every agent is alive;
-    the summary."""
+    """Run the scenario for duration_s; `attack(session, prefix)` once every agent is alive,
+    from a session with the run's credentials (an insider's: read from an agent's
+    environment); the summary."""
     out = tmp_path / "run"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "cpsnav.cli", "run", str(CONFIG), "--set",
-         f"run.duration_s={duration_s}", *(a for s in sets for a in ("--set", s)),
-         "--out", str(out)],
-        cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)},
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = start_run(out, duration_s, *sets)
     try:
-        argv = _agent_argv(out)
-        connect, prefix = (argv[argv.index(flag) + 1] for flag in ("--connect", "--prefix"))
-        with open_session(connect=[connect]) as session:
+        argv, env = run_agent(out)
+        prefix, auth = flag(argv, "--prefix"), Path(env[AUTH_ENV])
+        with open_session(connect=[flag(argv, "--connect")], auth=auth) as session:
             bus_recorder = ("recorder",) if "run.mode=realtime" not in sets else ()
             for name in ("sensor", "guidance", "controller", "plant", "monitor", *bus_recorder):
                 assert wait_for_liveliness(session, wire.alive_key(prefix, name), 60)
@@ -58,9 +36,7 @@ def _hostile_run(tmp_path: Path, attack, duration_s: float, *sets: str) -> dict:
             attack(session, prefix)
             proc.wait(120)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        end_run(proc)
     return json.loads((out / "summary.json").read_text())
 
 

@@ -133,11 +133,12 @@ class RecorderProcess:
     def on_fate(self, edge: str, record: FateRecord) -> None:
         self._queue.put(("fate", edge, record))
 
-    def attach_bus(self, connect: str, prefix: str) -> None:
+    def attach_bus(self, connect: str, prefix: str, auth: Path | None = None) -> None:
         """Lockstep: record the agents' batches straight from the bus (`connect`, the run's
-        key `prefix`); the process's liveliness token `<prefix>/alive/recorder` says it
-        listens, and `finished` is set once every node has run its last step."""
-        self._queue.put(("bus", connect, prefix))
+        key `prefix`, its credentials file `auth`, named over the private pipe); the
+        process's liveliness token `<prefix>/alive/recorder` says it listens, and `finished`
+        is set once every node has run its last step."""
+        self._queue.put(("bus", connect, prefix, auth))
 
     def status(self) -> dict[str, Any]:
         """The recorder's latest status (sim time, losses, monitor state so far)."""
@@ -236,7 +237,8 @@ class _BusFeed:
     """The agents' lockstep batches, straight from the bus: each emit and fate to the
     recorder, each node's progress followed."""
 
-    def __init__(self, config, recorder, out, connect: str, prefix: str, queue_):
+    def __init__(self, config, recorder, out, connect: str, prefix: str, auth: Path | None,
+                 queue_):
         import zenoh
 
         from cpsnav.zenoh_session import loopback_config, subscribe_queue
@@ -252,7 +254,7 @@ class _BusFeed:
                       for n, node in graph.nodes.items()}
         self.drops = Drops("recorder")
         self.reported = False
-        self.session = zenoh.open(loopback_config(connect=[connect]))
+        self.session = zenoh.open(loopback_config(connect=[connect], auth=auth))
         self._sub = subscribe_queue(self.session, wire.out_key(prefix, "*", "bulk"),
                                     lambda received: queue_.put(("sample", received)))
         self._token = self.session.liveliness().declare_token(wire.alive_key(prefix, "recorder"))
@@ -336,7 +338,7 @@ def serve(recorder, config, meta: dict[str, Any], inp, out) -> int:
                 elif kind == "fate":
                     recorder.on_fate(call[1], call[2])
                 elif kind == "bus":
-                    bus = _BusFeed(config, recorder, out, call[1], call[2], inputs)
+                    bus = _BusFeed(config, recorder, out, *call[1:], inputs)
                 elif kind == "flush":
                     recorder.flush()
                     _reply(out, {"flushed": call[1], "status": recorder.status()})

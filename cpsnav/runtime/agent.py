@@ -3,7 +3,8 @@
 `serve(graph, name, node, connect, prefix, mode, pixels)` runs node `name` of `graph` (the entry
 point is `python -m agents.node --name NAME ...`, which builds the node from the scenario).
 
-The agent opens a loopback peer session connected to the launcher, declares one wildcard
+The agent opens a loopback peer session connected to the launcher (with the credentials
+file its environment names, cpsnav.zenoh_session.AUTH_ENV), declares one wildcard
 inbox subscriber `<prefix>/in/<name>/**` (the hub's messages arrive in the order sent), in
 lockstep one subscriber to the batches of each upstream node, its publishers, then the
 liveliness token `<prefix>/alive/<name>` (ready).
@@ -52,6 +53,7 @@ from cpsnav.zenoh_session import (
     TokenWatch,
     close_all_quietly,
     close_quietly,
+    env_credentials,
     loopback_config,
     subscribe_queue,
 )
@@ -353,7 +355,7 @@ def serve(graph: Graph, name: str, node: Node, connect: str, prefix: str, mode: 
           pixels: int, probe: bool = False) -> int:
     """Bind node `name` of `graph` to the bus at `connect` under `prefix`; run until
     stopped. `pixels`: the size of the scenario's depth images (the bound of a frame)."""
-    session = zenoh.open(loopback_config(connect=[connect]))
+    session = zenoh.open(loopback_config(connect=[connect], auth=env_credentials()))
     agent = None
     try:
         batch = type(node).MAX_STEPS_PER_BATCH

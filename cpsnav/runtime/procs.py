@@ -42,8 +42,9 @@ class AgentProcesses:
     tokens."""
 
     def __init__(self, commands: dict[str, list[str]], watch: TokenWatch, prefix: str,
-                 log_dir: Path):
+                 log_dir: Path, env: dict[str, str]):
         self.commands = commands
+        self.env = {**os.environ, **SINGLE_THREADED, **env}
         self.names = tuple(commands)
         self.watch = watch
         self.prefix = prefix
@@ -57,7 +58,7 @@ class AgentProcesses:
             with open(self.log_dir / f"{name}.log", "wb") as err:
                 self.procs[name] = subprocess.Popen(
                     command, stdin=subprocess.DEVNULL, stdout=err, stderr=err,
-                    process_group=0, env={**os.environ, **SINGLE_THREADED},
+                    process_group=0, env=self.env,
                 )
 
     def _alive_names(self) -> set[str]:

@@ -1,7 +1,9 @@
 """A run over Zenoh, from the launcher's side: its session, the agents, and following the run.
 
-`run_zenoh(graph, mode, prefix, sink, agent_commands, log_dir, line, timing)` opens a peer
-session listening on 127.0.0.1 at a free port (multicast scouting off), declares the hub's
+`run_zenoh(graph, mode, prefix, sink, agent_commands, log_dir, line, timing)` makes the run's
+credentials (the agents get the path of their 0600 file in their environment, AUTH_ENV; the
+recorder over its private pipe), opens a peer session listening on 127.0.0.1 at a free port
+(multicast scouting off, only peers with those credentials admitted), declares the hub's
 report inbox, its start and stop publishers and its liveliness token `<prefix>/alive/hub`,
 starts one process per node (the command `agent_commands(endpoint)` gives for it), waits
 until every agent is alive, runs, and shuts the agents down (stop, SIGINT, SIGTERM,
@@ -36,12 +38,14 @@ from cpsnav.runtime.inbound import Drops
 from cpsnav.runtime.procs import AgentProcesses
 from cpsnav.runtime.stats import summarize_ns
 from cpsnav.zenoh_session import (
+    AUTH_ENV,
     Received,
     TokenWatch,
     close_all_quietly,
     close_quietly,
     free_port,
     loopback_config,
+    run_credentials,
     subscribe_queue,
 )
 
@@ -169,10 +173,19 @@ def run_zenoh(graph: Graph, mode: str, prefix: str, recorder,
               timing: dict) -> tuple[str, str | None]:
     """Run `graph` over Zenoh with one agent process per node; (status, error). `recorder`
     is the recorder process's Sink; `line` the live status line (update, restart, stop);
-    measurements go into `timing` (see cpsnav.launch)."""
+    measurements go into `timing` (see cpsnav.launch). Every session of the run presents
+    and demands the run's own new credentials (cpsnav.zenoh_session.run_credentials)."""
+    with run_credentials() as auth:
+        return _run(graph, mode, prefix, recorder, agent_commands, log_dir, line, timing, auth)
+
+
+def _run(graph: Graph, mode: str, prefix: str, recorder,
+         agent_commands: Callable[[str], dict[str, list[str]]], log_dir: Path, line,
+         timing: dict, auth: Path) -> tuple[str, str | None]:
+    """`run_zenoh` with the credentials file `auth`."""
     ep = endpoint(free_port())
     timing["endpoint"] = ep
-    session = zenoh.open(loopback_config(listen=[ep]))
+    session = zenoh.open(loopback_config(listen=[ep], auth=auth))
     opened: list[Callable[[], None]] = []  # how to close what was opened, last first
     agents = pubs = None
     try:
@@ -183,9 +196,10 @@ def run_zenoh(graph: Graph, mode: str, prefix: str, recorder,
         opened.append(session.liveliness().declare_token(wire.alive_key(prefix, "hub")).undeclare)
         watch = TokenWatch(session, wire.alive_key(prefix, "*"))
         opened.append(watch.close)
-        agents = AgentProcesses(agent_commands(ep), watch, prefix, log_dir)
+        agents = AgentProcesses(agent_commands(ep), watch, prefix, log_dir,
+                                {AUTH_ENV: str(auth)})
         if mode == "lockstep":
-            recorder.attach_bus(ep, prefix)
+            recorder.attach_bus(ep, prefix, auth)
         agents.start()
         timing["startup_s"] = agents.wait_ready(READY_TIMEOUT_S)
         line.restart()
