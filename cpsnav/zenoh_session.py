@@ -83,6 +83,9 @@ def loopback_config(listen: Sequence[str] = (), connect: Sequence[str] = (),
     conf.insert_json5("connect/endpoints", json.dumps(connect))
     if auth is not None:
         _insert_auth(conf, auth)
+        # one side opens each gossiped link: two authenticated opens at once can both fail
+        conf.insert_json5("scouting/gossip/autoconnect_strategy",
+                          '{"peer": {"to_router": "always", "to_peer": "greater-zid"}}')
     return conf
 
 
