@@ -160,6 +160,13 @@ class RecorderProcess:
         self._queue.put(("flush", self._flushes))
         self._expect("flushed", timeout_s)
 
+    def stop(self, timeout_s: float) -> int | None:
+        """Lockstep, an interrupt: the step time T at which the run now ends (see
+        _BusFeed.stop); None if the bus is not attached. `finished` is set once every node
+        has run its steps up to T."""
+        self._queue.put(("stop",))
+        return self._expect("stop_ns", timeout_s)
+
     def finish(self, status: str, error: str | None, timing: dict[str, Any]) -> dict[str, Any]:
         """Finish the recording (see Recorder.finish) and return the summary."""
         self._queue.put(("finish", status, error, timing))
@@ -215,7 +222,7 @@ class RecorderProcess:
                 self.finished.set()
             if "error" in reply:
                 self._error = self._error or reply["error"]
-            if "flushed" in reply or "summary" in reply:
+            if "flushed" in reply or "summary" in reply or "stop_ns" in reply:
                 self._replies.put(reply)
 
     def _tail(self) -> str:
@@ -261,6 +268,8 @@ class _BusFeed:
         self.final = {n: final_progress(node.rate_hz, self.end_ns)
                       for n, node in graph.nodes.items()}
         self.drops = Drops("recorder")
+        self.stop_ns: int | None = None  # an interrupt: the run ends at this step time
+        self.after_stop = 0  # emits after stop_ns, not recorded
         self.reported = False
         self.session = zenoh.open(loopback_config(connect=[connect], auth=auth))
         self._sub = subscribe_queue(self.session, wire.out_key(prefix, "*", "bulk"),
@@ -276,16 +285,38 @@ class _BusFeed:
         except Rejected as e:  # dropped and counted (the summary's malformed_dropped)
             self.drops.count(key.split("/", 2)[2], e)
             return
+        stop = self.end_ns if self.stop_ns is None else self.stop_ns
         for item, data in zip(head.emits, chunks, strict=True):
+            if item.t_ns > stop:
+                self.after_stop += 1
+                continue
             _record_emit(self.recorder, self.out, node, item.port, item.t_ns, item.seq, data)
         for f in head.fates:
+            if head.emits[f.emit].t_ns > stop:
+                continue
             edge = self.edge_names[f.edge]
             self.recorder.on_fate(edge, FateRecord(edge, f.seq, f.t_send, f.fate, f.state,
                                                    f.t_deliver))
         self.progress[node] = head.progress
-        if not self.reported and min(self.progress.values()) > self.end_ns:
+        self._check_finished()
+
+    def _check_finished(self) -> None:
+        stop = self.end_ns if self.stop_ns is None else self.stop_ns
+        if not self.reported and min(self.progress.values()) > stop:
             self.reported = True
             _reply(self.out, {"finished": True, **self.state()})
+
+    def stop(self) -> int:
+        """An interrupt: the run ends at the step time T returned, the first multiple of
+        BULK_NS (at most the end) at or after every node's progress so far, so nothing
+        recorded yet lies beyond it; emits after T are not recorded (counted), and
+        `finished` is said once every node has run its steps up to T."""
+        from cpsnav.runtime.agent import BULK_NS
+
+        front = max(self.progress.values())
+        self.stop_ns = min(self.end_ns, -(-front // BULK_NS) * BULK_NS)
+        self._check_finished()
+        return self.stop_ns
 
     def _check(self, node: str, head: wire.BatchHeader, payload: bytes) -> list[bytes]:
         """The emits' bytes of a bulk of `node`; Rejected if `node` cannot have sent it."""
@@ -347,12 +378,16 @@ def serve(recorder, config, meta: dict[str, Any], inp, out) -> int:
                     recorder.on_fate(call[1], call[2])
                 elif kind == "bus":
                     bus = _BusFeed(config, recorder, out, *call[1:], inputs)
+                elif kind == "stop":
+                    _reply(out, {"stop_ns": None if bus is None else bus.stop()})
                 elif kind == "flush":
                     recorder.flush()
                     _reply(out, {"flushed": call[1], "status": recorder.status()})
                 elif kind == "finish":
                     _, status, error, timing = call
                     timing = {**timing, "recorder_cpu_s": time.process_time()}
+                    if bus is not None and bus.stop_ns is not None:
+                        timing["emits_after_stop"] = bus.after_stop
                     if bus is not None and bus.drops.counts:
                         timing["malformed_dropped"] = {**timing.get("malformed_dropped", {}),
                                                        "recorder": bus.drops.counts}

@@ -213,16 +213,26 @@ class Agent:
             elif isinstance(head, wire.StartHeader):
                 started = self._wait_peers(sched.downstream)
             elif isinstance(head, wire.StopHeader):
-                return
+                try:
+                    stop_ns = inbound.stop_time(head, sched.end_ns)
+                except Rejected as e:
+                    self._drop(key, e)
+                    continue
+                if stop_ns is None:
+                    return
+                sched.stop_at(stop_ns)  # an interrupt: the run ends at stop_ns
             else:
                 self._drop(key, Rejected("type", f"{type(head).__name__} in lockstep"))
+        if started and sched.finished and bulk.since != sched.progress_ns:
+            chunks, items, fates = bulk.take(sched.progress_ns)  # stopped ahead of the stop
+            self._send("bulk", chunks, sched.progress_ns, items, fates)
         report = {"node": self.name, "steps": sched.next, "hop_ns": hops, "busy_ns": busy,
                   "probe_ns": self.probe_ns, "probes_malformed": self.probes_malformed,
                   "malformed_dropped": self.drops.counts, "node_drops": drop_counts(self.node)}
         self.pubs["report"].put(wire.encode_report(report), attachment=wire.ReportHeader().pack())
         while not self.stop.is_set():  # until stop: late batches of upstream nodes are ignored
             item = self._next(_POLL_S)
-            if item is not None and isinstance(item[1], wire.StopHeader):
+            if item is not None and isinstance(item[1], wire.StopHeader) and item[1].t_ns == -1:
                 return
 
     def _receive(self, sched: PeerSchedule, key: str, head: wire.BatchHeader,

@@ -57,6 +57,16 @@ def envelope(att: bytes, kinds: tuple[type, ...]) -> wire.Header:
     return head
 
 
+def stop_time(head: wire.StopHeader, end_ns: int) -> int | None:
+    """The stop time of a stop control (None: leave now); Rejected unless it is -1 (now)
+    or a time within the run [0, end_ns]."""
+    if head.t_ns == -1:
+        return None
+    if not 0 <= head.t_ns <= end_ns:
+        raise Rejected("time", f"stop time {head.t_ns} ns outside the run [0, {end_ns}]")
+    return head.t_ns
+
+
 class MessageCheck:
     """Checks the messages arriving on the input ports of `spec` in a run ending at end_ns;
     `pixels`: the scenario's depth image size (a DepthFrame's bound)."""

@@ -18,6 +18,7 @@ steps are complete and the content is the in-process bus's, bit for bit.
 """
 
 import math
+from bisect import bisect_right
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -44,6 +45,7 @@ class PeerSchedule:
         self._inboxes = StepInboxes(graph.nodes[node].rate_hz, self.end_ns)
         self.times, self.n_steps = self._inboxes.times, self._inboxes.n_steps
         self.next = 0
+        self.last = self.n_steps  # the steps to run: every one, or those up to a stop time
         self.max_batch = max_batch
         edges = graph.edges
         self.edge_names = [e.name for e in edges]
@@ -66,7 +68,11 @@ class PeerSchedule:
 
     @property
     def finished(self) -> bool:
-        return self.next >= self.n_steps
+        return self.next >= self.last
+
+    def stop_at(self, t_ns: int) -> None:
+        """Run no step after t_ns (an interrupt): the run ends there for this node."""
+        self.last = min(self.last, bisect_right(self.times, t_ns, hi=self.n_steps))
 
     @property
     def progress_ns(self) -> int:
@@ -77,7 +83,7 @@ class PeerSchedule:
         """The steps (time, inbox) to run now, in order; marks them run."""
         horizon = min(self.progress.values(), default=self.end_ns)
         out = []
-        while (self.next < self.n_steps and self.times[self.next] <= horizon
+        while (self.next < self.last and self.times[self.next] <= horizon
                and (self.max_batch is None or len(out) < self.max_batch)):
             out.append((self.times[self.next], self._inboxes.take(self.next)))
             self.next += 1

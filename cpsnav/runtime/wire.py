@@ -179,10 +179,16 @@ class StartHeader:
 
 @dataclass(frozen=True)
 class StopHeader:
-    """Hub -> node: leave the loop and exit."""
+    """Hub -> node: leave the loop and exit (t_ns = -1); in lockstep with t_ns >= 0 (an
+    interrupt): run every step at or before t_ns, as if the run ended there, publish the
+    last bulk, then wait for the stop to exit."""
+
+    t_ns: int = -1
+
+    _S = struct.Struct("<Bq")
 
     def pack(self) -> bytes:
-        return bytes([STOP])
+        return self._S.pack(STOP, self.t_ns)
 
 
 @dataclass(frozen=True)
@@ -214,8 +220,10 @@ def unpack(data: bytes | None) -> Header:
             return EmitHeader(*EmitHeader._S.unpack(data)[1:])
         if kind == START:
             return StartHeader(*StartHeader._S.unpack(data)[1:])
-        if kind in (STOP, REPORT) and len(data) == 1:
-            return StopHeader() if kind == STOP else ReportHeader()
+        if kind == STOP:
+            return StopHeader(*StopHeader._S.unpack(data)[1:])
+        if kind == REPORT and len(data) == 1:
+            return ReportHeader()
     except (struct.error, UnicodeDecodeError) as e:
         raise MessageError(f"malformed envelope (kind {kind}): {e}") from e
     raise MessageError(f"unknown envelope kind {kind} ({len(data)} bytes)")

@@ -53,6 +53,7 @@ _POLL_S = 0.05
 STALL_S = 60.0  # no batch from any agent this long: the run is stuck
 READY_TIMEOUT_S = 60.0
 REPORT_TIMEOUT_S = 10.0  # for the agents' reports after the last batch
+DRAIN_S = 1.2  # an interrupt: how long the agents may take to reach the stop time
 
 
 class Inbox:
@@ -112,11 +113,32 @@ class LockstepWatch:
         self.pubs = pubs
         self.reports: dict[str, dict] = {}
         self.drops = Drops("hub")
+        self.stop_ns: int | None = None  # an interrupt: the run ends at this step time
 
     @property
     def sim_time_ns(self) -> int:
-        """Every node has run every step before this time."""
-        return min(self.end_ns, self.recorder.progress_ns)
+        """Every node has run every step before this time (and the one at it, at the end
+        or the stop time)."""
+        end = self.end_ns if self.stop_ns is None else self.stop_ns
+        return min(end, self.recorder.progress_ns)
+
+    def interrupt(self, timeout_s: float = DRAIN_S) -> bool:
+        """Stop the run in simulated time: the recorder picks the stop time T (at or after
+        every node's progress it has seen), every agent runs its steps up to T and no
+        further, and the recording ends at T. True once all of it is on disk, within
+        `timeout_s`; False if the agents did not get there (the recording then ends where
+        they were)."""
+        deadline = time.monotonic() + timeout_s
+        self.stop_ns = self.recorder.stop(timeout_s)
+        if self.stop_ns is None:
+            return False
+        for node in self.names:
+            self.pubs.put(node, "stop", b"", wire.StopHeader(self.stop_ns).pack())
+        while not self.recorder.finished.wait(_POLL_S):
+            if time.monotonic() > deadline:
+                return False
+        self.recorder.flush(max(0.1, deadline - time.monotonic()))
+        return True
 
     def run(self, check: Callable[[], None]) -> None:
         self.pubs.start_all(0)
@@ -243,7 +265,16 @@ def _lockstep(graph: Graph, recorder, inbox, pubs, agents, line, timing: dict) -
 
     start = time.monotonic()
     try:
-        watch.run(check)
+        try:
+            watch.run(check)
+        except Interrupted as e:
+            signals.hold()  # a second signal must not break the stop
+            try:
+                stopped = watch.interrupt()
+            except Exception:  # noqa: BLE001 - the run still ends aborted by the signal
+                stopped = False
+            timing["stop_time_s"] = watch.stop_ns / NS_PER_S if stopped else None
+            raise e
         recorder.flush()  # the run is over once all of it is on disk
     finally:
         line.stop()
