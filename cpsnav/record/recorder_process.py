@@ -9,7 +9,10 @@ Recorder (cpsnav.record.recorder) on what it receives:
   so a depth frame is written once, never re-encoded);
 - lockstep: after `attach_bus(connect, prefix)` the process subscribes to the agents'
   bulk batches itself (`<prefix>/out/*/bulk`, cpsnav.runtime.wire), records their emits and
-  fates, follows every node's progress, and says when every node has run its last step.
+  fates, follows every node's progress, and says when every node has run its last step;
+  on `stop` (an interrupt) it picks the stop time T (its reply `stop_ns`), records no emit
+  after T (counted: the summary's emits_after_stop) and says `finished` once every node
+  has run its steps up to T.
 The process answers on stdout, one JSON object a line: its status (about 4 Hz, with the
 progress), `finished`, `flushed` when asked, an `error` (a malformed message from the
 launcher: skipped, and the run aborts), and the summary at the end. A bulk from the bus that

@@ -14,8 +14,10 @@ liveliness token `<prefix>/alive/<name>` (ready).
   progress allows (cpsnav.runtime.peer) with the node's generator named_rng(seed, name),
   decides its out-edges' fates, and publishes one batch (cpsnav.runtime.wire) per run of
   steps, and a bulk of them every BULK_NS of sim time; then it waits for the next upstream
-  batch (a node no other node waits on reads the bulks). When it has run its last step it
-  publishes a report (the one-way latency of every batch it received, its compute time).
+  batch (a node no other node waits on reads the bulks). A `stop` carrying a stop time T (an
+  interrupt) makes T the run's end: it runs its steps up to T, publishes its last bulk
+  (also when it was already past T) and goes on as at the end. When it has run its last
+  step it publishes a report (the one-way latency of every batch it received, its compute time).
 - `--probe` (lockstep, for benchmarks/graph_speed.py): before each batch the agent also puts
   a raw 8-byte stamp on the same session (cpsnav.runtime.wire PROBE), and its report gives
   the one-way latency of its upstream nodes' probes beside that of their batches.

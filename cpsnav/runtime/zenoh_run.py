@@ -12,7 +12,12 @@ batches straight to their downstream nodes and to the recorder process, which fo
 node's progress; the hub sends `start`, waits until the recorder says every node has run
 its last step (a stall: no progress for STALL_S) and collects the agents' reports on
 `<prefix>/out/*/report`. It is on no node's critical path. Realtime: cpsnav.runtime.realtime.
-An agent or recorder that dies, Ctrl-C or SIGTERM end the run "aborted" with the cause.
+An agent or recorder that dies, Ctrl-C or SIGTERM end the run "aborted" with the cause. In
+lockstep an interrupt stops the run in simulated time (LockstepWatch.interrupt): the
+recorder picks a stop time T at or after every progress it has seen, the hub sends every
+agent `stop` carrying T, each runs its steps up to T (it waits only on upstream nodes, which
+reach T too) and no further, and the recording and summary's sim_time_s end at T, within
+DRAIN_S; then the agents are shut down as after a complete run.
 """
 
 import queue

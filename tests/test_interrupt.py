@@ -1,0 +1,108 @@
+"""Ctrl-C or SIGTERM to a lockstep run over Zenoh stops it in simulated time: every node stops
+at the same step T, the recording ends at T with the content of an uninterrupted run up to T,
+summary.json's sim_time_s is T, the status is aborted naming the signal, and the launcher
+exits within 2 s of the signal."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from test_lockstep import lossy_config
+
+from cpsnav.errors import MessageError, Rejected
+from cpsnav.nodes import resolve_graph
+from cpsnav.record.read import read_run
+from cpsnav.runtime import inbound, wire
+from cpsnav.runtime.peer import PeerSchedule
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "configs" / "paper" / "fig20_burst_loss.yaml"
+TOPICS = ("/plant/truth", "/controller/cmd")
+
+
+def _run(out: Path, duration_s: float) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "cpsnav.cli", "run", str(CONFIG), "--set",
+         f"run.duration_s={duration_s}", "--out", str(out), "--overwrite"],
+        cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE, text=True, process_group=0)
+
+
+def _end_ns(messages: dict) -> int:
+    return max(ns for msgs in messages.values() for ns, _ in msgs)
+
+
+def _upto(messages: dict, t_ns: int) -> dict:
+    return {topic: [(ns, repr(obj)) for ns, obj in messages[topic] if ns <= t_ns]
+            for topic in TOPICS}
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_interrupt_stops_in_sim_time(tmp_path: Path, sig: signal.Signals) -> None:
+    proc = _run(tmp_path / "cut", 120)
+    try:
+        time.sleep(4.0)
+        assert proc.poll() is None, proc.stderr.read()
+        sent = time.monotonic()
+        proc.send_signal(sig)
+        proc.wait(10)
+        took = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert took < 2.0, f"exit took {took:.2f} s"
+    summary = json.loads((tmp_path / "cut" / "summary.json").read_text())
+    assert summary["status"] == "aborted"
+    assert sig.name in summary["error"]
+    cut = read_run(tmp_path / "cut" / "run.mcap").messages
+    t_ns = _end_ns(cut)
+    assert 0 < t_ns < 120e9
+    assert summary["sim_time_s"] * 1e9 == pytest.approx(t_ns, abs=1)
+    assert summary["stop_time_s"] == summary["sim_time_s"]
+
+    full = _run(tmp_path / "full", round(t_ns / 1e9 + 0.5, 1))
+    try:
+        assert full.wait(120) == 0, full.stderr.read()
+    finally:
+        if full.poll() is None:
+            os.killpg(full.pid, signal.SIGKILL)
+            full.wait()
+    whole = read_run(tmp_path / "full" / "run.mcap").messages
+    ours, theirs = _upto(cut, t_ns), _upto(whole, t_ns)
+    assert all(ours[topic] for topic in TOPICS)
+    assert ours == theirs
+
+
+def test_a_stop_control_carries_a_checked_stop_time() -> None:
+    assert wire.unpack(wire.StopHeader(5).pack()) == wire.StopHeader(5)
+    assert wire.unpack(wire.StopHeader().pack()) == wire.StopHeader(-1)
+    for bad in (bytes([wire.STOP]), wire.StopHeader(5).pack() + b"x"):
+        with pytest.raises(MessageError):
+            wire.unpack(bad)
+        with pytest.raises(Rejected, match="envelope"):  # dropped and counted by a receiver
+            inbound.envelope(bad, (wire.StopHeader,))
+    assert inbound.stop_time(wire.StopHeader(), 10) is None
+    assert inbound.stop_time(wire.StopHeader(10), 10) == 10
+    for t in (-2, 11):
+        with pytest.raises(Rejected, match="stop time"):
+            inbound.stop_time(wire.StopHeader(t), 10)
+
+
+def test_a_node_stopped_at_t_runs_its_steps_up_to_t_and_no_further() -> None:
+    graph = resolve_graph(lossy_config(0.3))
+    plant = PeerSchedule(graph, "plant")
+    plant.stop_at(25_000_000)
+    plant.progress["controller"] = graph.end_ns
+    assert [t for t, _ in plant.runnable()] == [0, 10_000_000, 20_000_000]
+    assert plant.finished and plant.progress_ns == 30_000_000
+    ahead = PeerSchedule(graph, "plant")
+    ahead.progress["controller"] = graph.end_ns
+    ahead.runnable()
+    ahead.stop_at(20_000_000)  # already past it: finished at once, nothing more to run
+    assert ahead.finished and ahead.runnable() == []
