@@ -39,6 +39,7 @@ from cpsnav.nodes import node_factory
 from cpsnav.record import Recorder
 from cpsnav.record.recorder_process import RecorderProcess
 from cpsnav.runtime import signals
+from cpsnav.runtime.shm import SegmentLog
 
 STATUS_EVERY_S = 0.25
 LOG_EVERY_S = 2.0  # s, between plain status lines when stderr is not a terminal
@@ -142,16 +143,18 @@ def _record(config: ScenarioConfig, graph: Graph, factory, out_dir: Path, run_id
     timing: dict[str, Any] = {"mode": config.run.mode, "transport": config.run.transport,
                               "run_id": run_id}
     outcome = ("aborted", "did not start")
+    segments = None  # zenoh: the shared-memory segments its processes map
     try:
         if config.run.transport == "inproc":
             outcome = _run_inproc(graph, factory, config.run.mode, recorder, line, timing)
         else:
             from cpsnav.runtime.zenoh_run import run_zenoh
 
+            segments = SegmentLog()
             commands = _agent_commands(graph, f"cpsnav/{run_id}", config_path,
                                        config.run.mode, probe)
             outcome = run_zenoh(graph, config.run.mode, f"cpsnav/{run_id}", recorder,
-                                commands, out_dir / "logs", line, timing)
+                                commands, out_dir / "logs", line, timing, segments)
             if "step_timing_ms" in timing:  # realtime: the controller's period jitter
                 timing["control_period_jitter_ms"] = _controller_jitter(graph, timing)
     finally:
@@ -160,6 +163,8 @@ def _record(config: ScenarioConfig, graph: Graph, factory, out_dir: Path, run_id
         timing.setdefault("sim_time_s", recorder.status().get("sim_time_s", 0.0))
         timing.setdefault("wall_time_s", time.monotonic() - line.start)
         summary = recorder.finish(outcome[0], outcome[1], timing)
+        if segments is not None:  # every process of the run has stopped now
+            segments.remove()
     return summary
 
 

@@ -125,6 +125,11 @@ class RecorderProcess:
         self._writer.start()
         self._reader.start()
 
+    @property
+    def pid(self) -> int | None:
+        """The recorder process's id while it runs, else None."""
+        return self._proc.pid if self._proc.poll() is None else None
+
     # Sink
     def on_emit(self, node: str, port: str, t_ns: int, seq: int, msg: Message | None,
                 payload: bytes | None) -> None:

@@ -36,6 +36,7 @@ from cpsnav.node import NS_PER_S, node_drops
 from cpsnav.runtime import inbound, signals, wire
 from cpsnav.runtime.inbound import Drops
 from cpsnav.runtime.procs import AgentProcesses
+from cpsnav.runtime.shm import SegmentLog
 from cpsnav.runtime.stats import summarize_ns
 from cpsnav.zenoh_session import (
     AUTH_ENV,
@@ -177,18 +178,22 @@ def reported_node_drops(reports: dict[str, dict]) -> dict[str, dict[str, int]]:
 
 def run_zenoh(graph: Graph, mode: str, prefix: str, recorder,
               agent_commands: Callable[[str], dict[str, list[str]]], log_dir: Path, line,
-              timing: dict) -> tuple[str, str | None]:
+              timing: dict, segments: SegmentLog | None = None) -> tuple[str, str | None]:
     """Run `graph` over Zenoh with one agent process per node; (status, error). `recorder`
     is the recorder process's Sink; `line` the live status line (update, restart, stop);
     measurements go into `timing` (see cpsnav.launch). Every session of the run presents
-    and demands the run's own new credentials (cpsnav.zenoh_session.run_credentials)."""
+    and demands the run's own new credentials (cpsnav.zenoh_session.run_credentials).
+    `segments` records the shared-memory segments the run's processes map, once all are
+    alive and again before they are stopped (the caller removes them after the run,
+    cpsnav.runtime.shm)."""
     with run_credentials() as auth:
-        return _run(graph, mode, prefix, recorder, agent_commands, log_dir, line, timing, auth)
+        return _run(graph, mode, prefix, recorder, agent_commands, log_dir, line, timing, auth,
+                    segments or SegmentLog())
 
 
 def _run(graph: Graph, mode: str, prefix: str, recorder,
          agent_commands: Callable[[str], dict[str, list[str]]], log_dir: Path, line,
-         timing: dict, auth: Path) -> tuple[str, str | None]:
+         timing: dict, auth: Path, segments: SegmentLog) -> tuple[str, str | None]:
     """`run_zenoh` with the credentials file `auth`."""
     ep = endpoint(free_port())
     timing["endpoint"] = ep
@@ -209,6 +214,7 @@ def _run(graph: Graph, mode: str, prefix: str, recorder,
             recorder.attach_bus(ep, prefix, auth)
         agents.start()
         timing["startup_s"] = agents.wait_ready(READY_TIMEOUT_S)
+        segments.record(_pids(agents, recorder))
         line.restart()
         if mode == "lockstep":
             _lockstep(graph, recorder, inbox, pubs, agents, line, timing)
@@ -226,11 +232,19 @@ def _run(graph: Graph, mode: str, prefix: str, recorder,
         line.stop()
         timing.setdefault("wall_time_s", time.monotonic() - line.start)
         if agents is not None:
+            segments.record(_pids(agents, recorder))
             timing["agent_exit_status"] = agents.shutdown(
                 None if pubs is None else pubs.stop_all
             )
         close_all_quietly(*reversed(opened))
         close_quietly(session)
+
+
+def _pids(agents: AgentProcesses, recorder) -> list[int]:
+    """The run's live child processes: its agents and (if it is one) the recorder process."""
+    pids = [p.pid for p in agents.procs.values() if p.poll() is None]
+    pid = getattr(recorder, "pid", None)
+    return pids if pid is None else [*pids, pid]
 
 
 def _lockstep(graph: Graph, recorder, inbox, pubs, agents, line, timing: dict) -> None:
