@@ -13,7 +13,11 @@ only the ones that, after the run (`SegmentLog.remove`), are
 - held by no live process: Zenoh takes a shared `flock` on every segment it maps, in the
   process that created it and in every one that reads from it (seen in /proc/locks), and the
   kernel drops it when the process dies; so `flock(LOCK_EX | LOCK_NB)` succeeds only when no
-  live process uses the segment. The lock is kept while the file is unlinked.
+  live process uses the segment. The lock is kept while the file is unlinked. One
+  exception: Zenoh keeps the segments a closed session received from mapped and locked
+  until the process exits, so a segment the run's children mapped may also be held by the
+  launcher itself, and by nobody else (per /proc/locks); it is unlinked too (that frees its
+  name; its memory goes when the launcher unmaps it, at the latest when it exits).
 
 Why that is safe: nothing is deleted by pattern, so the segments of other runs, tests and
 users sharing the machine are never candidates; a candidate still in use (by anyone, even a
