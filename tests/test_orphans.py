@@ -14,8 +14,8 @@ from test_graph_zenoh import scenario
 from cpsnav.node import Delivery
 from cpsnav.nodes import node_factory
 from cpsnav.record import Recorder
+from cpsnav.runtime.inbound import reported_node_drops
 from cpsnav.runtime.inproc import run_inproc
-from cpsnav.runtime.zenoh_run import reported_node_drops
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENTS = 5

@@ -18,7 +18,7 @@ from dataclasses import fields
 
 from cpsnav.errors import MessageError, Rejected
 from cpsnav.messages import DepthFrame, Message, Truth, decode, max_bytes
-from cpsnav.node import NS_PER_S, NodeSpec
+from cpsnav.node import NS_PER_S, NodeSpec, node_drops
 from cpsnav.runtime import wire
 
 log = logging.getLogger("cpsnav.inbound")
@@ -110,3 +110,16 @@ def _check_values(msg: Message) -> None:
         if isinstance(value, float) and not (math.isfinite(value) or (
                 f.name in unbounded and not math.isnan(value))):
             raise Rejected("non_finite", f"{type(msg).__name__}.{f.name} = {value}")
+
+
+def malformed_dropped(reports: dict[str, dict]) -> dict[str, dict[str, dict[str, int]]]:
+    """The messages each receiver dropped, {receiver: {key: {reason: n}}}, from its report;
+    receivers that dropped none left out."""
+    return {n: r["malformed_dropped"] for n, r in sorted(reports.items())
+            if r.get("malformed_dropped")}
+
+
+def reported_node_drops(reports: dict[str, dict]) -> dict[str, dict[str, int]]:
+    """The summary's `node_drops` from the agents' reports (a report without them: none)."""
+    counts = {n: r.get("node_drops") for n, r in reports.items()}
+    return node_drops({n: c for n, c in counts.items() if isinstance(c, dict)})

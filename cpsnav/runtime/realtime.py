@@ -24,10 +24,9 @@ from cpsnav.errors import MessageError
 from cpsnav.graph import Graph
 from cpsnav.messages import decode
 from cpsnav.node import NS_PER_S
-from cpsnav.runtime import wire
+from cpsnav.runtime import inbound, wire
 from cpsnav.runtime.inbound import CLOCK_SLACK_NS
 from cpsnav.runtime.stats import summarize_ns
-from cpsnav.runtime.zenoh_run import malformed_dropped, reported_node_drops
 
 START_MARGIN_S = 0.3  # every agent has `start` before step 0
 GRACE_S = 0.2  # after the last step: in-flight messages land
@@ -160,5 +159,5 @@ def _figures(graph: Graph, reports: dict[str, dict]) -> dict[str, Any]:
                        "malformed_dropped": sum(n for counts in r.get(
                            "malformed_dropped", {}).values() for n in counts.values())}
     return {"link_latency_ms": latency, "step_timing_ms": steps,
-            "malformed_dropped": malformed_dropped(reports),
-            "node_drops": reported_node_drops(reports)}
+            "malformed_dropped": inbound.malformed_dropped(reports),
+            "node_drops": inbound.reported_node_drops(reports)}

@@ -37,7 +37,7 @@ from cpsnav.errors import (
     Rejected,
 )
 from cpsnav.graph import Graph
-from cpsnav.node import NS_PER_S, node_drops
+from cpsnav.node import NS_PER_S
 from cpsnav.runtime import inbound, signals, wire
 from cpsnav.runtime.inbound import Drops
 from cpsnav.runtime.procs import AgentProcesses
@@ -190,19 +190,6 @@ def _lockstep_report(node: str, names: tuple[str, ...], payload: bytes) -> dict:
     return report
 
 
-def malformed_dropped(reports: dict[str, dict]) -> dict[str, dict[str, dict[str, int]]]:
-    """The messages each receiver dropped, {receiver: {key: {reason: n}}}, from its report;
-    receivers that dropped none left out."""
-    return {n: r["malformed_dropped"] for n, r in sorted(reports.items())
-            if r.get("malformed_dropped")}
-
-
-def reported_node_drops(reports: dict[str, dict]) -> dict[str, dict[str, int]]:
-    """The summary's `node_drops` from the agents' reports (a report without them: none)."""
-    counts = {n: r.get("node_drops") for n, r in reports.items()}
-    return node_drops({n: c for n, c in counts.items() if isinstance(c, dict)})
-
-
 def run_zenoh(graph: Graph, mode: str, prefix: str, recorder,
               agent_commands: Callable[[str], dict[str, list[str]]], log_dir: Path, line,
               timing: dict, segments: SegmentLog | None = None) -> tuple[str, str | None]:
@@ -312,9 +299,9 @@ def _lockstep(graph: Graph, recorder, inbox, pubs, agents, line, timing: dict) -
     if "raw_hop_ms" in timing:
         timing["raw_hop_malformed_dropped"] = sum(r["probes_malformed"] for r in reports.values())
     timing["agent_busy_s"] = {n: r["busy_ns"] / 1e9 for n, r in sorted(reports.items())}
-    timing["malformed_dropped"] = malformed_dropped(
+    timing["malformed_dropped"] = inbound.malformed_dropped(
         {**reports, "hub": {"malformed_dropped": watch.drops.counts}})
-    timing["node_drops"] = reported_node_drops(reports)
+    timing["node_drops"] = inbound.reported_node_drops(reports)
     missing = sorted(set(graph.nodes) - set(reports))
     if missing:
         timing["reports_missing"] = missing
