@@ -75,6 +75,7 @@ def run_realtime(graph: Graph, session: zenoh.Session, prefix: str, recorder,
     relay = graph_relay(graph, session, prefix, t0, fates)
     relay.start()
     recording = _Recording(recorder, fates, t0, graph.end_ns)
+    completed = False
     try:
         pubs.start_all(t0)
         line.start = t0 / NS_PER_S
@@ -85,11 +86,14 @@ def run_realtime(graph: Graph, session: zenoh.Session, prefix: str, recorder,
             agents.check()
             recorder.check()
             line.update()
+        completed = True
     finally:
         line.stop()
         relay.stop()
         timing["wall_time_s"] = max(0.0, time.monotonic_ns() - t0) / NS_PER_S
-        timing["sim_time_s"] = min(end_s, timing["wall_time_s"])
+        # an aborted run reached the last emit it recorded, not the wall clock's time
+        reached = end_s if completed else max(recording.last_t_ns, 0) / NS_PER_S
+        timing["sim_time_s"] = min(end_s, timing["wall_time_s"], reached)
     agents.running = False  # stopping: tokens go away now
     pubs.stop_all()
     wait_until = time.monotonic() + REPORT_TIMEOUT_S
@@ -114,6 +118,7 @@ class _Recording:
         self.t0_ns, self.end_ns = t0_ns, end_ns
         self.reports: dict[str, dict] = {}
         self.malformed = 0
+        self.last_t_ns = -1  # of the emits recorded
 
     def take(self, item) -> None:
         if item is None:
@@ -126,6 +131,7 @@ class _Recording:
                 _check_step(head, (arrival - self.t0_ns) / NS_PER_S, self.end_ns)
                 msg = decode(payload)
                 self.recorder.on_emit(node, leaf, head.t_ns, head.seq, msg, payload)
+                self.last_t_ns = max(self.last_t_ns, head.t_ns)
             elif isinstance(head, wire.ReportHeader):
                 self.reports[node] = wire.decode_report(payload)
             else:
