@@ -55,3 +55,15 @@ def run_agent(out: Path, timeout_s: float = 60.0) -> tuple[list[str], dict[str, 
 def flag(argv: list[str], name: str) -> str:
     """The value of `name` (e.g. --connect) on a command line."""
     return argv[argv.index(name) + 1]
+
+
+def wait_for(predicate, timeout_s: float, what: str = "the condition"):
+    """The first true value of `predicate()` within `timeout_s`; AssertionError naming
+    `what` after that."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.02)
+    raise AssertionError(f"timed out waiting for {what}")

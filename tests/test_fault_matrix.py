@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from run_bus import wait_for
 
 from cpsnav.record.read import read_run
 from cpsnav.rundir import PARTIAL, holds_run
@@ -74,14 +75,6 @@ def _all_agents(out: Path) -> dict[str, int] | None:
     return found if len(found) == len(AGENTS) else None
 
 
-def _wait_for(predicate, timeout_s: float, what: str):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.02)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def _start(tmp_path: Path, mode: str) -> tuple[subprocess.Popen, Path, Path]:
@@ -139,9 +132,9 @@ def test_an_agent_fault(tmp_path, agent, fault, mode):
     proc, out, log = _start(tmp_path, mode)
     started: set[int] = set()
     try:
-        agents = _wait_for(lambda: _all_agents(out), 60, "the run's agents")
+        agents = wait_for(lambda: _all_agents(out), 60, "the run's agents")
         started |= set(agents.values()) | _run_processes(out)
-        _wait_for(lambda: _started(log), 60, "the run to begin")
+        wait_for(lambda: _started(log), 60, "the run to begin")
         time.sleep(1.0)
         pid = agents[agent]
         if fault == "kill":
@@ -153,7 +146,7 @@ def test_an_agent_fault(tmp_path, agent, fault, mode):
             time.sleep(STOP_S)
             os.kill(pid, signal.SIGCONT)
         code = _finish(proc, log, 90)
-        _wait_for(lambda: not _run_processes(out), GONE_S, "the run's processes to end")
+        wait_for(lambda: not _run_processes(out), GONE_S, "the run's processes to end")
         assert out.is_dir(), list(tmp_path.iterdir())  # renamed: the launcher wrote a summary
         summary = json.loads((out / "summary.json").read_text())
         if fault == "stop":
@@ -176,16 +169,16 @@ def test_the_launcher_killed(tmp_path, when):
     started: set[int] = set()
     try:
         if when == "start-up":
-            started |= set(_wait_for(lambda: _agents(out), 60, "the first agent").values())
+            started |= set(wait_for(lambda: _agents(out), 60, "the first agent").values())
         else:
-            agents = _wait_for(lambda: _all_agents(out), 60, "the run's agents")
+            agents = wait_for(lambda: _all_agents(out), 60, "the run's agents")
             started |= set(agents.values())
-            _wait_for(lambda: _started(log), 60, "the run to begin")
+            wait_for(lambda: _started(log), 60, "the run to begin")
             time.sleep(1.0)
         started |= _run_processes(out)
         proc.kill()
         assert proc.wait(10) == -signal.SIGKILL
-        _wait_for(lambda: not _run_processes(out), GONE_S, "the run's processes to end")
+        wait_for(lambda: not _run_processes(out), GONE_S, "the run's processes to end")
         # No rename without the launcher: the recorder's summary is in the partial folder;
         # DIR is only the empty folder `cpsnav run` makes before the run (cli.out_folder).
         assert out.is_dir() and not holds_run(out), list(out.iterdir())

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
+from run_bus import wait_for
 
 from cpsnav.config import ScenarioConfig
 from cpsnav.errors import MessageError, RecorderFailure
@@ -184,19 +185,11 @@ def _run_pids(config_path: Path) -> dict[str, int]:
 
 
 
-def _wait_for(predicate, timeout_s: float):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError("timed out")
 
 
 def _partial(out: Path) -> Path:
     """The folder a run into `out` writes in until it ends (cpsnav.rundir)."""
-    return _wait_for(lambda: next(out.parent.glob(f"{out.name}{PARTIAL}*"), None), 60)
+    return wait_for(lambda: next(out.parent.glob(f"{out.name}{PARTIAL}*"), None), 60)
 
 
 def _kill_mid_run(tmp_path: Path, victim: str, run_it):
@@ -206,9 +199,9 @@ def _kill_mid_run(tmp_path: Path, victim: str, run_it):
     worker = threading.Thread(target=lambda: result.update(out=run_it()))
     worker.start()
     partial = _partial(tmp_path)
-    pids = _wait_for(lambda: (p := _run_pids(partial / "config.json")) and len(p) == 6 and p,
+    pids = wait_for(lambda: (p := _run_pids(partial / "config.json")) and len(p) == 6 and p,
                      30)
-    _wait_for(lambda: (partial / "run.mcap").exists(), 30)
+    wait_for(lambda: (partial / "run.mcap").exists(), 30)
     time.sleep(1.0)
     os.kill(pids[victim], signal.SIGKILL)
     worker.join(60)
@@ -248,11 +241,11 @@ def test_sigint_to_cpsnav_run_keeps_a_readable_recording(tmp_path):
     )
     try:
         partial = _partial(out)
-        _wait_for(lambda: len(_run_pids(partial / "config.json")) == 6, 60)
+        wait_for(lambda: len(_run_pids(partial / "config.json")) == 6, 60)
         # Interrupt once the recorder has flushed simulated data (not just the file header):
         # under load the agents may take seconds to come up after the file appears.
         mcap = partial / "run.mcap"
-        _wait_for(lambda: mcap.exists() and mcap.stat().st_size > 50_000, 60)
+        wait_for(lambda: mcap.exists() and mcap.stat().st_size > 50_000, 60)
         proc.send_signal(signal.SIGINT)
         _, stderr = proc.communicate(timeout=60)
     finally:

@@ -103,8 +103,8 @@ def check(expectations: list[Expectation], config: ScenarioConfig) -> None:
     """ConfigError for a path the scenario's summaries do not have, or an order on a flag."""
     shape = template(config)
     for e in expectations:
-        check_path(e.path, config)
-        if e.op in _ORDERS and isinstance(value_at(shape, e.path), bool):
+        value = check_path(e.path, shape)
+        if e.op in _ORDERS and isinstance(value, bool):
             raise ConfigError(f"--expect {e.text!r}: {e.path} is true or false; use == or !=")
         if e.op in _ORDERS and not _is_number(e.value):
             raise ConfigError(f"--expect {e.text!r}: {e.op} needs a number, got {e.value!r}")

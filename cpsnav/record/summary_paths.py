@@ -1,9 +1,9 @@
 """Paths into summary.json, in the `--set` key syntax: `collided`, `monitor.failed.signed`,
 `links[controller.cmd->plant.cmd].max_burst` (a link by its edge name in brackets).
 
-`check_path(path, config)` refuses, before anything runs, a path that no summary of that
-scenario has: it walks the summary an empty run of the scenario would have (every key is
-there; its links are the scenario's edges). `value_at(summary, path)` reads one value.
+`check_path(path, template(config))` refuses, before anything runs, a path that no summary
+of that scenario has: it walks the summary an empty run of the scenario would have (every
+key is there; its links are the scenario's edges). `value_at(summary, path)` reads one value.
 """
 
 from typing import Any
@@ -35,10 +35,10 @@ def _walk(node: Any, path: str) -> Any:
     return node
 
 
-def check_path(path: str, config: ScenarioConfig) -> None:
-    """ConfigError unless `path` names a value in the summaries of `config`'s runs."""
+def check_path(path: str, shape: dict[str, Any]) -> Any:
+    """The value at `path` in `shape` (a `template`); ConfigError unless there is one."""
     try:
-        _walk(template(config), path)
+        return _walk(shape, path)
     except (KeyError, ConfigError) as e:
         raise ConfigError(f"summary path {e.args[0]}") from e
 

@@ -21,7 +21,7 @@ from cpsnav.errors import ConfigError
 from cpsnav.loss_holds import CHECKS
 from cpsnav.nodes import resolve_graph
 from cpsnav.overrides import load_config, parse_assignment
-from cpsnav.record.summary_paths import check_path
+from cpsnav.record.summary_paths import check_path, template
 from cpsnav.sweep.spec import SweepConfig, axis_values, load_sweep
 
 BASE_METRICS = ("collided", "min_clearance_m", "monitor.loss_hold_count",
@@ -120,9 +120,10 @@ def plan_sweep(path: str | Path, transport: str = "inproc") -> Plan:
             raise ConfigError(f"{where}:\n{e}") from e
         configs.append(config)
     metrics = sweep.metrics or _default_metrics(configs)
+    shape = template(configs[0])
     for metric in metrics:
         try:
-            check_path(metric, configs[0])
+            check_path(metric, shape)
         except ConfigError as e:
             raise ConfigError(f"{path}: metrics: {e}") from e
     seeds = sweep.seed_list()
