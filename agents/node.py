@@ -1,9 +1,10 @@
 """One node of a Zenoh run, any kind: `python -m agents.node --name NAME --connect ENDPOINT
---prefix PREFIX --config FILE [--mode lockstep|realtime] [--probe]`.
+--prefix PREFIX --config FILE [--mode lockstep|realtime] [--probe] [--router [--insecure]]`.
 
 It loads the resolved scenario (JSON), builds node NAME from its kind (built-in or a user
 `package.module:Class`) and binds it to the bus (cpsnav.runtime.agent). A user kind runs here
-exactly like a built-in one.
+exactly like a built-in one. `--router`: ENDPOINT is the run's router (a run over several
+hosts); `cpsnav agent` starts a node the same way on another host (`run_node`).
 """
 
 import argparse
@@ -16,6 +17,7 @@ from cpsnav.errors import MessageError
 from cpsnav.nodes import node_factory
 from cpsnav.runtime.agent import serve
 from cpsnav.runtime.lifeline import die_with_launcher
+from cpsnav.zenoh_session import env_credentials
 
 log = logging.getLogger("cpsnav.agent")
 
@@ -29,6 +31,10 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     p.add_argument("--probe", action="store_true",
                    help="lockstep: send a raw Zenoh probe before each batch (cpsnav.runtime.wire)")
+    p.add_argument("--router", action="store_true",
+                   help="--connect is the run's router: join as its client")
+    p.add_argument("--insecure", action="store_true",
+                   help="with --router: allow plain TCP to a router off loopback")
     p.add_argument("--log-level", default="WARNING")
     return p.parse_args(argv)
 
@@ -39,16 +45,27 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
                         format=f"%(asctime)s {args.name} %(levelname)s %(message)s")
     config = ScenarioConfig.model_validate_json(Path(args.config).read_text())
+    return run_node(config, args.name, args.connect, args.prefix, args.mode, args.probe,
+                    env_credentials(), args.router, args.insecure)
+
+
+def run_node(config: ScenarioConfig, name: str, connect: str, prefix: str, mode: str,
+             probe: bool = False, auth: Path | None = None, router: bool = False,
+             insecure: bool = False) -> int:
+    """Build node `name` of the scenario and serve it on the bus until the run ends, with
+    the credentials file `auth`; the exit status (2: no such node, 1: a malformed message
+    stopped it)."""
     graph, make = node_factory(config)
-    if args.name not in graph.nodes:
-        log.error("no node %r in the scenario; nodes: %s", args.name, ", ".join(graph.nodes))
+    if name not in graph.nodes:
+        log.error("no node %r in the scenario; nodes: %s", name, ", ".join(graph.nodes))
         return 2
-    node = make(args.name)
+    node = make(name)
     try:
-        return serve(graph, args.name, node, args.connect, args.prefix, args.mode,
-                     config.sensor.width * config.sensor.height, args.probe)
+        return serve(graph, name, node, connect, prefix, mode,
+                     config.sensor.width * config.sensor.height, probe, auth, router,
+                     insecure)
     except MessageError as e:
-        log.error("%s: malformed message on the bus: %s", args.name, e)
+        log.error("%s: malformed message on the bus: %s", name, e)
         return 1
 
 

@@ -13,6 +13,7 @@ from pydantic import Field, field_validator, model_validator
 
 from channel.config import ChannelConfig, check_link_name
 from cpsnav.configbase import Strict, read_mapping, validate
+from cpsnav.endpoints import parse_network_endpoint
 from cpsnav.loader import is_import_path
 
 PositiveFloat = Annotated[float, Field(gt=0)]
@@ -365,6 +366,55 @@ class RecordingConfig(Strict):
     flush_s: PositiveFloat = 1.0
 
 
+class DeploymentConfig(Strict):
+    """Where a run over several hosts runs (README, "Deploying on several machines"): the
+    router every session of the run connects to, the host groups with the nodes each one
+    starts (`cpsnav agent NAME`), and the group where `cpsnav run` runs, which starts its own
+    nodes and the recorder and waits for the others' liveliness up to `ready_timeout_s`.
+    Every node of the graph is in exactly one group (checked with the graph)."""
+
+    router: str | None = None  # tcp/HOST:PORT; `cpsnav run --connect` replaces it
+    hosts: dict[str, list[str]]
+    launcher: str
+    ready_timeout_s: PositiveFloat = 60.0
+
+    @field_validator("router")
+    @classmethod
+    def _router_endpoint(cls, v: str | None) -> str | None:
+        if v is not None:
+            parse_network_endpoint(v)
+        return v
+
+    @field_validator("hosts")
+    @classmethod
+    def _groups(cls, v: dict[str, list[str]]) -> dict[str, list[str]]:
+        placed: dict[str, str] = {}
+        for group, nodes in v.items():
+            if not NODE_NAME.match(group):
+                raise ValueError(f"host group names are identifiers, got {group!r}")
+            for node in nodes:
+                if node in placed:
+                    raise ValueError(f"node {node!r} is in two host groups ({placed[node]} "
+                                     f"and {group})")
+                placed[node] = group
+        return v
+
+    @model_validator(mode="after")
+    def _launcher_is_a_group(self) -> "DeploymentConfig":
+        if self.launcher not in self.hosts:
+            raise ValueError(f"launcher {self.launcher!r} is no host group; groups: "
+                             f"{', '.join(self.hosts)}")
+        return self
+
+    def group_of(self) -> dict[str, str]:
+        """Each node's host group."""
+        return {node: group for group, nodes in self.hosts.items() for node in nodes}
+
+    def remote(self) -> dict[str, str]:
+        """The nodes the launcher does not start, with their host group."""
+        return {n: g for n, g in self.group_of().items() if g != self.launcher}
+
+
 SAFE_NAME = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,99}$")  # no '/', not hidden, not '..'
 
 
@@ -381,6 +431,25 @@ class ScenarioConfig(Strict):
     monitor: MonitorConfig = MonitorConfig()
     recording: RecordingConfig = RecordingConfig()
     run: RunConfig = RunConfig()
+    deployment: DeploymentConfig | None = None  # None: every node on this host
+
+    @model_validator(mode="after")
+    def _deployment_places_every_node(self) -> "ScenarioConfig":
+        if self.deployment is None:
+            return self
+        placed = self.deployment.group_of()
+        unknown = sorted(set(placed) - set(self.graph.nodes))
+        unplaced = [n for n in self.graph.nodes if n not in placed]
+        if unknown:
+            raise ValueError(f"deployment.hosts: no node {unknown[0]!r} in the graph; nodes: "
+                             f"{', '.join(self.graph.nodes)}")
+        if unplaced:
+            raise ValueError(f"deployment.hosts: node(s) {', '.join(unplaced)} in no host group")
+        if self.run.mode != "lockstep":
+            # realtime steps on the launcher's monotonic clock, which other hosts do not share
+            raise ValueError("a deployment over several hosts runs in lockstep only, got "
+                             f"run.mode {self.run.mode!r}")
+        return self
 
     @field_validator("name")
     @classmethod

@@ -13,6 +13,11 @@ class ConfigError(CpsnavError, ValueError):
     """A configuration or model parameter is invalid (found before anything starts)."""
 
 
+class InsecureEndpoint(ConfigError):
+    """A listen or connect endpoint leaves the machine without TLS, and `--insecure` was not
+    given (one line, exit 2)."""
+
+
 class MessageError(CpsnavError, ValueError):
     """A message on the wire could not be decoded."""
 

@@ -17,6 +17,13 @@ the run with status "aborted" and an error naming the cause; what was recorded i
 live status line (~4 Hz, `\\r`) on stderr shows sim time, real-time factor, losses and the
 monitor's state.
 
+A run over several hosts (the scenario's `deployment:` section, a `Hosts` given): every
+session of the run is a client of the router (`deployment.router` or `Hosts.connect`); the
+launcher starts the recorder and the nodes of its own host group, each other group's nodes
+are started on their host (`cpsnav agent NAME --run RUN_ID`) under the same run id, and the
+run waits for all of them (`deployment.ready_timeout_s`). The run id is `Hosts.run_id`, or a
+new one, printed with the command that starts a remote agent.
+
 Measurements in the summary (wall clock, never hashed): zenoh runs add startup_s and
 recorder_cpu_s; zenoh lockstep bus_hop_ms and bus_hop_ms_by_link (one-way latency of each
 batch to each downstream agent), agent_busy_s and, with `probe`, raw_hop_ms(_by_link) and
@@ -27,23 +34,38 @@ control_period_jitter_ms; every run node_drops (what nodes dropped themselves, c
 import secrets
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from cpsnav import rundir
 from cpsnav.atomic import write_bytes_atomic
 from cpsnav.config import ScenarioConfig
-from cpsnav.errors import Interrupted
+from cpsnav.endpoints import check_exposure
+from cpsnav.errors import ConfigError, Interrupted
 from cpsnav.graph import Graph
 from cpsnav.nodes import node_factory
 from cpsnav.record import Recorder
 from cpsnav.record.recorder_process import RecorderProcess
-from cpsnav.runtime import signals
+from cpsnav.runtime import signals, wire
 from cpsnav.runtime.shm import SegmentLog
+from cpsnav.zenoh_session import check_credentials
 
 STATUS_EVERY_S = 0.25
 LOG_EVERY_S = 2.0  # s, between plain status lines when stderr is not a terminal
 RECORDER_COMMAND = [sys.executable, "-m", "agents.recorder"]
+
+
+@dataclass(frozen=True)
+class Hosts:
+    """How a run over several hosts is joined: the router's endpoint (None: the deployment's),
+    the run id every process of the run is given (None: a new one), the credentials file
+    every session presents (None: none) and whether plain TCP off loopback is allowed."""
+
+    connect: str | None = None
+    run_id: str | None = None
+    auth: Path | None = None
+    insecure: bool = False
 
 
 class StatusLine:
@@ -107,31 +129,62 @@ class StatusLine:
 
 
 def run(config: ScenarioConfig, out_dir: Path, status: bool = True,
-        probe: bool = False, overwrite: bool = False) -> dict[str, Any]:
+        probe: bool = False, overwrite: bool = False, hosts: Hosts | None = None) -> dict[str, Any]:
     """Run the scenario; write run.mcap and summary.json into out_dir; return the summary.
     The run is written into a partial folder beside out_dir and moved into place once its
     summary is written (cpsnav.rundir); ConfigError before anything starts if out_dir holds
     a run and `overwrite` is not given. `probe` (Zenoh, lockstep): the agents send a raw
     Zenoh probe before each batch, and the summary gives their one-way latency beside the
-    bus hops' (benchmarks/graph_speed.py)."""
+    bus hops' (benchmarks/graph_speed.py). `hosts`: how to join a run over several hosts
+    (the scenario's deployment); ConfigError (InsecureEndpoint) before anything starts if
+    it cannot be."""
     out_dir = Path(out_dir)
     rundir.check_free(out_dir, overwrite)
     graph, factory = node_factory(config)
-    run_id = secrets.token_hex(16)  # the key prefix cpsnav/<run id>: not guessable
+    hosts = hosts or Hosts()
+    run_id = hosts.run_id or secrets.token_hex(16)  # the key prefix cpsnav/<run id>
+    routed = _routed(config, hosts, run_id)
     with rundir.Staging(out_dir, run_id) as stage:
         previous = signals.install()
         try:
-            summary = _record(config, graph, factory, stage.path, run_id, status, probe)
+            summary = _record(config, graph, factory, stage.path, run_id, status, probe,
+                              routed)
             stage.commit(overwrite)  # signals still held: the run is moved in whole
         finally:
             signals.restore(previous)
     return summary
 
 
+def _routed(config: ScenarioConfig, hosts: Hosts, run_id: str):
+    """The Routed run of a scenario with a deployment over Zenoh (None: a run on this
+    host); ConfigError if it cannot be joined as `hosts` says."""
+    from cpsnav.runtime.zenoh_run import Routed
+
+    wire.run_prefix(run_id)  # a valid id
+    deployment = config.deployment
+    if deployment is None or config.run.transport == "inproc":
+        if hosts.connect is not None:
+            raise ConfigError(f"--connect {hosts.connect}: only a zenoh run with a deployment "
+                              f"section (which node runs on which host) uses a router")
+        return None
+    router = hosts.connect or deployment.router
+    if router is None:
+        raise ConfigError("deployment.router is not set: give --connect tcp/HOST:PORT")
+    check_exposure([router], hosts.insecure)
+    auth = None if hosts.auth is None else check_credentials(hosts.auth)
+    remote = deployment.remote()
+    if remote:
+        print(f"cpsnav run: run id {run_id}; start the other hosts' agents with `cpsnav "
+              f"agent NAME --config CONFIG --connect {router} --run {run_id}`: "
+              f"{', '.join(f'{n} ({g})' for n, g in remote.items())}", file=sys.stderr)
+    return Routed(router, auth, hosts.insecure, remote, deployment.ready_timeout_s)
+
+
 def _record(config: ScenarioConfig, graph: Graph, factory, out_dir: Path, run_id: str,
-            status: bool, probe: bool) -> dict[str, Any]:
+            status: bool, probe: bool, routed=None) -> dict[str, Any]:
     """Run the scenario into out_dir (config.json, run.mcap, summary.json); the summary.
-    SIGINT and SIGTERM (installed by the caller) are held from the shutdown on."""
+    SIGINT and SIGTERM (installed by the caller) are held from the shutdown on. `routed`:
+    a run over several hosts (cpsnav.runtime.zenoh_run.Routed)."""
     meta = {"transport": config.run.transport, "mode": config.run.mode, "run_id": run_id}
     config_path = out_dir / "config.json"  # every run's: `cpsnav verify DIR` replays it
     write_bytes_atomic(config_path, config.model_dump_json(by_alias=True, indent=2).encode())
@@ -151,10 +204,14 @@ def _record(config: ScenarioConfig, graph: Graph, factory, out_dir: Path, run_id
             from cpsnav.runtime.zenoh_run import run_zenoh
 
             segments = SegmentLog()
-            commands = _agent_commands(graph, f"cpsnav/{run_id}", config_path,
-                                       config.run.mode, probe)
-            outcome = run_zenoh(graph, config.run.mode, f"cpsnav/{run_id}", recorder,
-                                commands, out_dir / "logs", line, timing, segments)
+            local = [n for n in graph.nodes if routed is None or n not in routed.remote]
+            flags = [] if routed is None else ["--router", *(["--insecure"] if routed.insecure
+                                                              else [])]
+            commands = _agent_commands(local, wire.run_prefix(run_id), config_path,
+                                       config.run.mode, [*(["--probe"] if probe else []),
+                                                         *flags])
+            outcome = run_zenoh(graph, config.run.mode, wire.run_prefix(run_id), recorder,
+                                commands, out_dir / "logs", line, timing, segments, routed)
             if "step_timing_ms" in timing:  # realtime: the controller's period jitter
                 timing["control_period_jitter_ms"] = _controller_jitter(graph, timing)
     finally:
@@ -193,12 +250,13 @@ def _controller_jitter(graph: Graph, timing: dict) -> dict | None:
     return timing["step_timing_ms"].get(name, {}).get("period_jitter")
 
 
-def _agent_commands(graph: Graph, prefix: str, config_path: Path, mode: str, probe: bool):
-    """The command of every node's process, given the launcher's endpoint."""
+def _agent_commands(names: list[str], prefix: str, config_path: Path, mode: str,
+                    flags: list[str]):
+    """The command of each named node's process, given the launcher's endpoint."""
     def commands(ep: str) -> dict[str, list[str]]:
         return {name: [sys.executable, "-m", "agents.node", "--name", name, "--connect", ep,
                        "--prefix", prefix, "--config", str(config_path), "--mode", mode,
-                       *(["--probe"] if probe else [])]
-                for name in graph.nodes}
+                       *flags]
+                for name in names}
 
     return commands

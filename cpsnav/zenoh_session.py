@@ -10,6 +10,11 @@ A run's sessions authenticate each other (Zenoh usrpwd): `run_credentials()` mak
 secret, a file readable by its user only that is both the credentials every session presents
 and the dictionary every session's listener checks. A session without them, or with wrong
 ones, still opens, but no session of the run links with it: it hears and reaches nobody.
+
+A run over several hosts goes through a router (`router_config`, `cpsnav router`): every
+session of the run is then its client (`client_config`), and the credentials are a file the
+user makes once (`write_credentials`, `cpsnav credentials FILE`) and copies to each host.
+Every config is built by `session_config`, the one place where TLS settings go.
 """
 
 import json
@@ -26,11 +31,13 @@ from pathlib import Path
 
 import zenoh
 
-from cpsnav.endpoints import check_endpoint, endpoint
+from cpsnav.endpoints import check_endpoint, check_exposure, endpoint
+from cpsnav.errors import ConfigError
 
 log = logging.getLogger(__name__)
 Received = tuple[str, bytes, bytes, int]  # key, attachment, payload, arrival monotonic ns
 AUTH_ENV = "CPSNAV_ZENOH_AUTH"  # an agent's environment: the path of its run's credentials
+CONNECT_TIMEOUT_S = 30.0  # a client retries its router this long (they may start together)
 
 
 def free_port() -> int:
@@ -40,16 +47,39 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def write_credentials(path: Path) -> Path:
+    """Write new random credentials to `path`, which must not exist, mode 0600: one line
+    `user:password`, a Zenoh usrpwd dictionary of one entry."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(f"cpsnav:{secrets.token_hex(32)}\n")
+    return path
+
+
 @contextmanager
 def run_credentials() -> Iterator[Path]:
-    """A new random credentials file, mode 0600 in a private temporary folder, removed at
-    the end: one line `user:password`, a Zenoh usrpwd dictionary of one entry."""
+    """A new credentials file (`write_credentials`) in a private temporary folder, removed
+    at the end."""
     with tempfile.TemporaryDirectory(prefix="cpsnav-auth-") as folder:  # mode 0700
-        path = Path(folder) / "credentials"
-        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-        with os.fdopen(fd, "w") as f:
-            f.write(f"cpsnav:{secrets.token_hex(32)}\n")
-        yield path
+        yield write_credentials(Path(folder) / "credentials")
+
+
+def check_credentials(path: Path) -> Path:
+    """`path`, a readable credentials file (`user:password`, one line) that only its owner
+    may read or write; ConfigError otherwise."""
+    try:
+        mode = path.stat().st_mode
+        text = path.read_text()
+    except OSError as e:
+        raise ConfigError(f"credentials {path}: {e.strerror}") from e
+    if mode & 0o077:
+        raise ConfigError(f"credentials {path}: readable or writable by others (mode "
+                          f"{mode & 0o777:o}); chmod 600 it")
+    user, colon, password = text.strip().partition(":")
+    if not (user and colon and password) or "\n" in text.strip():
+        raise ConfigError(f"credentials {path}: expected one line 'user:password' "
+                          f"(cpsnav credentials FILE writes one)")
+    return path
 
 
 def env_credentials() -> Path | None:
@@ -65,6 +95,23 @@ def _insert_auth(conf: zenoh.Config, auth: Path) -> None:
         conf.insert_json5(f"transport/auth/usrpwd/{key}", json.dumps(value))
 
 
+def session_config(mode: str, listen: Sequence[str], connect: Sequence[str],
+                   auth: Path | None = None, base: zenoh.Config | None = None) -> zenoh.Config:
+    """The config of every session cpsnav opens: `mode` ("peer", "client" or "router"), its
+    listen and connect endpoints (checked by the caller), multicast scouting off, and with
+    `auth` (a credentials file) usrpwd authentication. `base`: a config to start from (a
+    zenohd config file's, `cpsnav router --config`)."""
+    conf = zenoh.Config() if base is None else base
+    conf.insert_json5("mode", json.dumps(mode))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    if auth is not None:
+        _insert_auth(conf, auth)
+    # TLS (issue 14, to come): the transport/link/tls/* settings of tls/ endpoints go here
+    return conf
+
+
 def loopback_config(listen: Sequence[str] = (), connect: Sequence[str] = (),
                     auth: Path | None = None) -> zenoh.Config:
     """A peer config on 127.0.0.1 with multicast scouting off; with `auth` (a credentials
@@ -76,17 +123,53 @@ def loopback_config(listen: Sequence[str] = (), connect: Sequence[str] = (),
     """
     listen = [check_endpoint(e, allow_port_zero=True) for e in listen] or [endpoint(0)]
     connect = [check_endpoint(e, allow_port_zero=False) for e in connect]
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("listen/endpoints", json.dumps(listen))
-    conf.insert_json5("connect/endpoints", json.dumps(connect))
+    conf = session_config("peer", listen, connect, auth)
     if auth is not None:
-        _insert_auth(conf, auth)
         # one side opens each gossiped link: two authenticated opens at once can both fail
         conf.insert_json5("scouting/gossip/autoconnect_strategy",
                           '{"peer": {"to_router": "always", "to_peer": "greater-zid"}}')
     return conf
+
+
+def client_config(router: str, auth: Path | None, insecure: bool) -> zenoh.Config:
+    """A client of the router at `router` (retried for CONNECT_TIMEOUT_S): every message
+    goes through the router. InsecureEndpoint if `router` leaves the machine without TLS
+    and not `insecure` (cpsnav.endpoints.check_exposure)."""
+    check_exposure([router], insecure)
+    conf = session_config("client", [], [router], auth)
+    conf.insert_json5("connect/timeout_ms", str(int(CONNECT_TIMEOUT_S * 1000)))
+    return conf
+
+
+def router_config(listen: Sequence[str], auth: Path | None, insecure: bool,
+                  base: zenoh.Config | None = None) -> zenoh.Config:
+    """A router listening on `listen` (or, if empty, on the endpoints of `base`, a zenohd
+    config), connecting nowhere; checked as `client_config` checks its router. ValueError if
+    it would listen nowhere."""
+    if not listen and base is not None:
+        listen = _endpoints_of(base.get_json("listen/endpoints"))
+    if not listen:
+        raise ValueError("the router listens nowhere: give --listen tcp/ADDR:PORT")
+    check_exposure(list(listen), insecure)
+    return session_config("router", listen, [], auth, base)
+
+
+def _endpoints_of(value: str) -> list[str]:
+    """The endpoints in a config's `listen/endpoints` JSON: a list, or a router's entry of a
+    per-mode mapping."""
+    data = json.loads(value) if value else None
+    if isinstance(data, dict):
+        data = data.get("router")
+    return [str(e) for e in data] if isinstance(data, list) else []
+
+
+def join_config(connect: str, auth: Path | None, router: bool = False,
+                insecure: bool = False) -> zenoh.Config:
+    """The config of a session that joins a run at `connect`: a loopback peer of the
+    launcher's, or (`router`) a client of the run's router."""
+    if router:
+        return client_config(connect, auth, insecure)
+    return loopback_config(connect=[connect], auth=auth)
 
 
 def close_quietly(session: zenoh.Session) -> None:

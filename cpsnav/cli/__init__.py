@@ -6,7 +6,7 @@ import os
 import sys
 from pathlib import Path
 
-from cpsnav.errors import ConfigError, CpsnavError
+from cpsnav.errors import ConfigError, CpsnavError, InsecureEndpoint
 
 
 def out_folder(path: str, flag: str = "--out") -> Path:
@@ -22,11 +22,11 @@ def out_folder(path: str, flag: str = "--out") -> Path:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from cpsnav.cli import channel, config, demo, diff, paper, report, run, sweep, verify
+    from cpsnav.cli import channel, config, demo, diff, hosts, paper, report, run, sweep, verify
 
     parser = argparse.ArgumentParser(prog="cpsnav", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    for group in (run, verify, diff, sweep, config, report, demo, paper, channel):
+    for group in (run, verify, diff, sweep, config, report, demo, paper, channel, hosts):
         group.register(sub)
     return parser
 
@@ -35,6 +35,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.handler(args) or 0)
+    except InsecureEndpoint as e:  # one line: what was refused and the flag that allows it
+        print(f"cpsnav: {e}", file=sys.stderr)
+        return 2
     except ConfigError as e:
         print(f"cpsnav: config error:\n{e}", file=sys.stderr)
         return 2

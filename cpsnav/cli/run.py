@@ -3,7 +3,9 @@
 Everything is validated before anything starts: a config error, a malformed --expect, a
 path no summary has or an --out that holds a run (without --overwrite) exits with status 2
 and names the file, the field path and the value (or the folder and the flag); a run that
-does not complete, or whose expectations fail (a table says which), exits 1.
+does not complete, or whose expectations fail (a table says which), exits 1. A scenario
+with a deployment over several hosts joins the router (--connect, --auth, --insecure, --run:
+cpsnav.cli.hosts).
 """
 
 import argparse
@@ -13,6 +15,8 @@ from typing import Any
 from cpsnav import api
 from cpsnav.cli import out_folder
 from cpsnav.cli.config import add_set
+from cpsnav.cli.hosts import add_bus_flags, credentials
+from cpsnav.launch import Hosts
 from cpsnav.record import expect
 
 RUN_FIELDS = ("seed", "mode", "transport", "duration_s")  # flags applied after every --set
@@ -63,7 +67,8 @@ def _run(args: argparse.Namespace) -> int:
     expect.check(expectations, config)  # before anything starts: exit 2
     out_dir = out_folder(args.out) if args.out else out_folder(str(api.default_out(config)),
                                                                 "output folder")
-    summary = api.run(config, out_dir, status=True, overwrite=args.overwrite)
+    hosts = Hosts(args.connect, args.run, credentials(args), args.insecure)
+    summary = api.run(config, out_dir, status=True, overwrite=args.overwrite, hosts=hosts)
     print(format_summary(summary.data, out_dir))
     if not expectations:
         return 0 if summary.completed else 1
@@ -85,6 +90,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="replace the run already in the output folder (once the new run is "
                         "written; without it, an occupied folder exits 2)")
     add_set(p)
+    add_bus_flags(p, "a deployment over several hosts: the router, tcp/HOST:PORT (default: "
+                     "deployment.router)")
+    p.add_argument("--run", metavar="RUN_ID",
+                   help="the run's id, given to every host's agents (default: a new one, "
+                        "printed)")
     p.add_argument("--expect", action="append", metavar="EXPR",
                    help="what must hold, e.g. 'collided == false' or 'min_clearance_m > 0.1 "
                         "and monitor.failed.signed == 0' (repeatable; exit 1 if one fails)")

@@ -142,12 +142,14 @@ class RecorderProcess:
     def on_fate(self, edge: str, record: FateRecord) -> None:
         self._queue.put(("fate", edge, record))
 
-    def attach_bus(self, connect: str, prefix: str, auth: Path | None = None) -> None:
+    def attach_bus(self, connect: str, prefix: str, auth: Path | None = None,
+                   router: bool = False, insecure: bool = False) -> None:
         """Lockstep: record the agents' batches straight from the bus (`connect`, the run's
-        key `prefix`, its credentials file `auth`, named over the private pipe); the
-        process's liveliness token `<prefix>/alive/recorder` says it listens, and `finished`
-        is set once every node has run its last step."""
-        self._queue.put(("bus", connect, prefix, auth))
+        key `prefix`, its credentials file `auth`, named over the private pipe; `router`:
+        `connect` is the run's router, cpsnav.zenoh_session.join_config); the process's
+        liveliness token `<prefix>/alive/recorder` says it listens, and `finished` is set
+        once every node has run its last step."""
+        self._queue.put(("bus", connect, prefix, auth, router, insecure))
 
     def status(self) -> dict[str, Any]:
         """The recorder's latest status (sim time, losses, monitor state so far)."""
@@ -261,10 +263,10 @@ class _BusFeed:
     recorder, each node's progress followed."""
 
     def __init__(self, config, recorder, out, connect: str, prefix: str, auth: Path | None,
-                 queue_):
+                 router: bool, insecure: bool, queue_):
         import zenoh
 
-        from cpsnav.zenoh_session import loopback_config, subscribe_queue
+        from cpsnav.zenoh_session import join_config, subscribe_queue
 
         self.recorder, self.out = recorder, out
         from cpsnav.nodes import resolve_graph
@@ -279,7 +281,7 @@ class _BusFeed:
         self.stop_ns: int | None = None  # an interrupt: the run ends at this step time
         self.after_stop = 0  # emits after stop_ns, not recorded
         self.reported = False
-        self.session = zenoh.open(loopback_config(connect=[connect], auth=auth))
+        self.session = zenoh.open(join_config(connect, auth, router, insecure))
         self._sub = subscribe_queue(self.session, wire.out_key(prefix, "*", "bulk"),
                                     lambda received: queue_.put(("sample", received)))
         self._token = self.session.liveliness().declare_token(wire.alive_key(prefix, "recorder"))

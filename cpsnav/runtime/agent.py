@@ -3,8 +3,9 @@
 `serve(graph, name, node, connect, prefix, mode, pixels)` runs node `name` of `graph` (the entry
 point is `python -m agents.node --name NAME ...`, which builds the node from the scenario).
 
-The agent opens a loopback peer session connected to the launcher (with the credentials
-file its environment names, cpsnav.zenoh_session.AUTH_ENV), declares one wildcard
+The agent opens a loopback peer session connected to the launcher, or a client session of
+the run's router (with the credentials file its environment names,
+cpsnav.zenoh_session.AUTH_ENV), declares one wildcard
 inbox subscriber `<prefix>/in/<name>/**` (the hub's messages arrive in the order sent), in
 lockstep one subscriber to the batches of each upstream node, its publishers, then the
 liveliness token `<prefix>/alive/<name>` (ready).
@@ -39,6 +40,7 @@ import queue
 import signal
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import zenoh
@@ -55,8 +57,7 @@ from cpsnav.zenoh_session import (
     TokenWatch,
     close_all_quietly,
     close_quietly,
-    env_credentials,
-    loopback_config,
+    join_config,
     subscribe_queue,
 )
 
@@ -365,10 +366,13 @@ class Agent:
 
 
 def serve(graph: Graph, name: str, node: Node, connect: str, prefix: str, mode: str,
-          pixels: int, probe: bool = False) -> int:
+          pixels: int, probe: bool = False, auth: Path | None = None, router: bool = False,
+          insecure: bool = False) -> int:
     """Bind node `name` of `graph` to the bus at `connect` under `prefix`; run until
-    stopped. `pixels`: the size of the scenario's depth images (the bound of a frame)."""
-    session = zenoh.open(loopback_config(connect=[connect], auth=env_credentials()))
+    stopped. `pixels`: the size of the scenario's depth images (the bound of a frame).
+    `auth`: the run's credentials file; `router`: `connect` is the run's router
+    (cpsnav.zenoh_session.join_config)."""
+    session = zenoh.open(join_config(connect, auth, router, insecure))
     agent = None
     try:
         batch = type(node).MAX_STEPS_PER_BATCH

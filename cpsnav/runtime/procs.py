@@ -8,6 +8,9 @@ too (cpsnav.runtime.lifeline). Readiness and death are seen two ways: the liveli
 `<prefix>/alive/<name>` (a kill -9 shows within milliseconds) and the process's exit status.
 Shutdown follows ros2 launch: a stop message, then SIGINT, SIGTERM and SIGKILL, each with a
 timeout.
+A run over several hosts also has remote agents (`remote`: node name to host group), started
+there by hand or by compose: the same token says they are ready and alive; they have no
+process here, and leave on the stop message.
 """
 
 import os
@@ -43,10 +46,11 @@ class AgentProcesses:
     tokens."""
 
     def __init__(self, commands: dict[str, list[str]], watch: TokenWatch, prefix: str,
-                 log_dir: Path, env: dict[str, str]):
+                 log_dir: Path, env: dict[str, str], remote: dict[str, str] | None = None):
         self.commands = commands
         self.env = {**os.environ, **SINGLE_THREADED, **lifeline.launcher_env(), **env}
-        self.names = tuple(commands)
+        self.remote = remote or {}
+        self.names = (*commands, *self.remote)
         self.watch = watch
         self.prefix = prefix
         self.log_dir = log_dir
@@ -90,12 +94,19 @@ class AgentProcesses:
                 self.running = True
                 return time.monotonic() - start
             if time.monotonic() - start > timeout_s:
-                raise AgentFailure(
-                    f"agent(s) {', '.join(missing)} did not come up within {timeout_s:g} s "
-                    f"(no liveliness token {wire.alive_key(self.prefix, missing[0])}); "
-                    f"logs in {self.log_dir}"
-                )
+                raise AgentFailure(self._missing(missing, timeout_s))
             self.watch.wait(0.05, count=len(self.names))
+
+    def _missing(self, missing: list[str], timeout_s: float) -> str:
+        """What did not come up: the local agents (their logs) and the remote ones by host
+        group."""
+        local = [n for n in missing if n not in self.remote]
+        parts = [f"agent(s) {', '.join(local)} (logs in {self.log_dir})"] if local else []
+        groups = sorted({self.remote[n] for n in missing if n in self.remote})
+        parts += [f"remote agent(s) {', '.join(n for n in missing if self.remote.get(n) == g)}"
+                  f" of host group {g}" for g in groups]
+        return (f"{'; '.join(parts)} did not come up within {timeout_s:g} s (no liveliness "
+                f"token {wire.alive_key(self.prefix, missing[0])})")
 
     def check(self) -> None:
         """Raise AgentFailure if an agent exited or (once running) lost its token."""
@@ -107,6 +118,9 @@ class AgentProcesses:
         gone = [k for k in self.names if k not in self._alive_names()]
         if gone:
             name = gone[0]
+            if name in self.remote:
+                raise AgentFailure(f"remote agent {name} (host group {self.remote[name]}) lost "
+                                   f"its liveliness token (died, hung or disconnected)")
             try:  # a killed process loses its token first; give its exit a moment
                 self.procs[name].wait(0.5)
             except subprocess.TimeoutExpired:

@@ -26,11 +26,12 @@ they feed measurements only, never the recorded content.
 
 import json
 import math
+import re
 import struct
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from cpsnav.errors import MessageError
+from cpsnav.errors import ConfigError, MessageError
 
 BATCH, EMIT, STOP, START, REPORT = range(1, 6)
 
@@ -238,6 +239,17 @@ def decode_report(payload: bytes) -> dict:
         return json.loads(payload)
     except ValueError as e:
         raise MessageError(f"malformed report: {e}") from e
+
+
+RUN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")  # one key chunk: no '/', no wildcard
+
+
+def run_prefix(run_id: str) -> str:
+    """The key prefix `cpsnav/<run id>` of a run; ConfigError unless the id is 1 to 64
+    letters, digits, '_' or '-' (a run's own id is 32 random hex digits)."""
+    if not RUN_ID.match(run_id):
+        raise ConfigError(f"--run {run_id!r}: a run id is 1 to 64 letters, digits, '_' or '-'")
+    return f"cpsnav/{run_id}"
 
 
 def in_key(prefix: str, node: str, leaf: str) -> str:

@@ -18,11 +18,16 @@ recorder picks a stop time T at or after every progress it has seen, the hub sen
 agent `stop` carrying T, each runs its steps up to T (it waits only on upstream nodes, which
 reach T too) and no further, and the recording and summary's sim_time_s end at T, within
 DRAIN_S; then the agents are shut down as after a complete run.
+A run over several hosts (`routed`, a Routed) goes through a router instead: the hub, the
+recorder and the local agents are its clients, with the credentials file the user gave (the
+same on every host); the agents of the other host groups were started there with the same
+run id, and the run waits for their tokens like for the local ones'.
 """
 
 import queue
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import zenoh
@@ -47,6 +52,7 @@ from cpsnav.zenoh_session import (
     AUTH_ENV,
     Received,
     TokenWatch,
+    client_config,
     close_all_quietly,
     close_quietly,
     free_port,
@@ -60,6 +66,19 @@ STALL_S = 60.0  # no batch from any agent this long: the run is stuck
 READY_TIMEOUT_S = 60.0
 REPORT_TIMEOUT_S = 10.0  # for the agents' reports after the last batch
 DRAIN_S = 1.2  # an interrupt: how long the agents may take to reach the stop time
+
+
+@dataclass(frozen=True)
+class Routed:
+    """A run through the router at `router`: the credentials file every session of the run
+    presents (None: none), whether plain TCP off loopback is allowed, the nodes started on
+    other hosts (name: host group) and how long the run waits for every agent."""
+
+    router: str
+    auth: Path | None
+    insecure: bool
+    remote: dict[str, str]
+    ready_timeout_s: float = READY_TIMEOUT_S
 
 
 class Inbox:
@@ -192,14 +211,19 @@ def _lockstep_report(node: str, names: tuple[str, ...], payload: bytes) -> dict:
 
 def run_zenoh(graph: Graph, mode: str, prefix: str, recorder,
               agent_commands: Callable[[str], dict[str, list[str]]], log_dir: Path, line,
-              timing: dict, segments: SegmentLog | None = None) -> tuple[str, str | None]:
+              timing: dict, segments: SegmentLog | None = None,
+              routed: Routed | None = None) -> tuple[str, str | None]:
     """Run `graph` over Zenoh with one agent process per node; (status, error). `recorder`
     is the recorder process's Sink; `line` the live status line (update, restart, stop);
     measurements go into `timing` (see cpsnav.launch). Every session of the run presents
-    and demands the run's own new credentials (cpsnav.zenoh_session.run_credentials).
-    `segments` records the shared-memory segments the run's processes map, once all are
-    alive and again before they are stopped (the caller removes them after the run,
-    cpsnav.runtime.shm)."""
+    and demands the run's own new credentials (cpsnav.zenoh_session.run_credentials), or
+    with `routed` (a run through a router, whose remote agents are not started here) the
+    credentials it names. `segments` records the shared-memory segments the run's processes
+    map, once all are alive and again before they are stopped (the caller removes them after
+    the run, cpsnav.runtime.shm)."""
+    if routed is not None:
+        return _run(graph, mode, prefix, recorder, agent_commands, log_dir, line, timing,
+                    routed.auth, segments or SegmentLog(), routed)
     with run_credentials() as auth:
         return _run(graph, mode, prefix, recorder, agent_commands, log_dir, line, timing, auth,
                     segments or SegmentLog())
@@ -207,14 +231,16 @@ def run_zenoh(graph: Graph, mode: str, prefix: str, recorder,
 
 def _run(graph: Graph, mode: str, prefix: str, recorder,
          agent_commands: Callable[[str], dict[str, list[str]]], log_dir: Path, line,
-         timing: dict, auth: Path, segments: SegmentLog) -> tuple[str, str | None]:
+         timing: dict, auth: Path | None, segments: SegmentLog,
+         routed: Routed | None = None) -> tuple[str, str | None]:
     """`run_zenoh` with the credentials file `auth`."""
-    ep = endpoint(free_port())
+    ep = endpoint(free_port()) if routed is None else routed.router
     timing["endpoint"] = ep
-    session = zenoh.open(loopback_config(listen=[ep], auth=auth))
     opened: list[Callable[[], None]] = []  # how to close what was opened, last first
-    agents = pubs = None
+    agents = pubs = session = None
     try:
+        session = zenoh.open(loopback_config(listen=[ep], auth=auth) if routed is None
+                             else client_config(ep, auth, routed.insecure))
         # subscribed before the token says the hub is there
         inbox = Inbox(session, prefix, "*/report" if mode == "lockstep" else "**")
         opened.append(inbox.close)
@@ -223,11 +249,14 @@ def _run(graph: Graph, mode: str, prefix: str, recorder,
         watch = TokenWatch(session, wire.alive_key(prefix, "*"))
         opened.append(watch.close)
         agents = AgentProcesses(agent_commands(ep), watch, prefix, log_dir,
-                                {AUTH_ENV: str(auth)})
+                                {} if auth is None else {AUTH_ENV: str(auth)},
+                                None if routed is None else routed.remote)
         if mode == "lockstep":
-            recorder.attach_bus(ep, prefix, auth)
+            recorder.attach_bus(ep, prefix, auth, routed is not None,
+                                routed is not None and routed.insecure)
         agents.start()
-        timing["startup_s"] = agents.wait_ready(READY_TIMEOUT_S)
+        timing["startup_s"] = agents.wait_ready(
+            READY_TIMEOUT_S if routed is None else routed.ready_timeout_s)
         segments.record(_pids(agents, recorder))
         line.restart()
         if mode == "lockstep":
@@ -251,7 +280,8 @@ def _run(graph: Graph, mode: str, prefix: str, recorder,
                 None if pubs is None else pubs.stop_all
             )
         close_all_quietly(*reversed(opened))
-        close_quietly(session)
+        if session is not None:
+            close_quietly(session)
 
 
 def _pids(agents: AgentProcesses, recorder) -> list[int]:
