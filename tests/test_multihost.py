@@ -1,0 +1,149 @@
+"""A lockstep run split over three hosts records the same content as the run in process.
+
+The hosts are network namespaces on one bridged LAN that the test makes and always removes
+(tests/netns.py, 10.77.0.0/24 inside them only): `router` runs `cpsnav router` on
+10.77.0.1:7447, `robot` the sensor, guidance and plant (`cpsnav agent NAME`), and `base` the
+launcher (`cpsnav run`) with the controller, the monitor and the recorder, all with one
+shared credentials file (`cpsnav credentials`). Their links are plain TCP off loopback, so
+every command is given --insecure (TLS is not part of this yet); without it the launcher
+refuses to start. Fig. 20 runs in full (DURATION_S, its 30 s of simulated time).
+Needs root and `ip`: without them the tests fail, saying so.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import netns
+import pytest
+import yaml
+
+import cpsnav
+
+ROOT = Path(__file__).resolve().parents[1]
+FIG20 = ROOT / "configs/paper/fig20_burst_loss.yaml"
+DURATION_S = 30.0  # the full figure
+ROUTER = f"tcp/{netns.address(0)}:7447"
+HOSTS = {"router": [], "robot": ["sensor", "guidance", "plant"],
+         "base": ["controller", "monitor"]}
+RUN_ID = "multihost-fig20"
+TIMEOUT_S = 120.0
+
+
+def _scenario(tmp_path: Path) -> Path:
+    """Fig. 20, shortened, with its deployment over the robot and base hosts."""
+    data = yaml.safe_load(FIG20.read_text())
+    data["run"]["duration_s"] = DURATION_S
+    data["deployment"] = {"router": ROUTER, "launcher": "base",
+                          "hosts": {h: n for h, n in HOSTS.items() if n},
+                          "ready_timeout_s": 60.0}
+    path = tmp_path / "fig20_hosts.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _cpsnav(ns: str, *args: str) -> list[str]:
+    """The command line of `cpsnav ARGS` inside namespace `ns`."""
+    return ["ip", "netns", "exec", ns, sys.executable, "-m", "cpsnav.cli", *args]
+
+
+def _start(command: list[str], log: Path) -> subprocess.Popen:
+    with open(log, "wb") as out:
+        return subprocess.Popen(command, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)},
+                                stdin=subprocess.DEVNULL, stdout=out, stderr=out,
+                                start_new_session=True)
+
+
+def _wait_for_line(log: Path, text: str, proc: subprocess.Popen, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while text not in log.read_text(errors="replace"):
+        assert proc.poll() is None, f"exited {proc.returncode}: {log.read_text()}"
+        assert time.monotonic() < deadline, f"no {text!r} in {log}: {log.read_text()}"
+        time.sleep(0.05)
+
+
+def _stop(procs: list[subprocess.Popen]) -> None:
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+        p.wait()
+
+
+def test_fig20_over_three_hosts_hashes_as_in_process(tmp_path):
+    scenario = _scenario(tmp_path)
+    creds = tmp_path / "credentials"
+    subprocess.run([sys.executable, "-m", "cpsnav.cli", "credentials", str(creds)], cwd=ROOT,
+                   check=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    auth = ["--auth", str(creds)]
+    out = tmp_path / "run"
+    start = time.monotonic()
+    procs: list[subprocess.Popen] = []
+    with netns.lan(list(HOSTS)) as ns:
+        try:
+            refused = subprocess.run(
+                _cpsnav(ns["base"], "run", str(scenario), "--run", RUN_ID, *auth, "--out",
+                        str(tmp_path / "refused")),
+                cwd=ROOT, capture_output=True, text=True, timeout=60,
+                env={**os.environ, "PYTHONPATH": str(ROOT)})
+            assert refused.returncode == 2, refused.stderr
+            assert refused.stderr.strip().splitlines() == [
+                f"cpsnav: {ROUTER} leaves this machine without TLS: refused (give "
+                f"--insecure to allow plain TCP on a network you trust)"]
+            router_log = tmp_path / "router.log"
+            router = _start(_cpsnav(ns["router"], "router", "--listen", ROUTER, *auth,
+                                    "--insecure"), router_log)
+            procs.append(router)
+            _wait_for_line(router_log, "cpsnav router: listening", router, 60)
+            agents = {name: _start(_cpsnav(ns["robot"], "agent", name, "--config",
+                                           str(scenario), "--run", RUN_ID, *auth,
+                                           "--insecure"), tmp_path / f"{name}.log")
+                      for name in HOSTS["robot"]}
+            procs += agents.values()
+            launcher = subprocess.run(
+                _cpsnav(ns["base"], "run", str(scenario), "--run", RUN_ID, *auth,
+                        "--insecure", "--out", str(out)),
+                cwd=ROOT, capture_output=True, text=True, timeout=TIMEOUT_S,
+                env={**os.environ, "PYTHONPATH": str(ROOT)})
+            assert launcher.returncode == 0, launcher.stdout + launcher.stderr
+            for name, proc in agents.items():  # they leave with the run
+                assert proc.wait(30) == 0, (tmp_path / f"{name}.log").read_text()
+        finally:
+            _stop(procs)
+    wall = time.monotonic() - start
+    assert not [n for n in netns.namespaces() if n.startswith(f"{netns.PREFIX}{os.getpid()}-")]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed", summary["error"]
+    assert summary["endpoint"] == ROUTER and summary["run_id"] == RUN_ID
+    assert summary["malformed_dropped"] == {}
+    assert set(summary["agent_exit_status"]) == set(HOSTS["base"])  # the others ran elsewhere
+    inproc = cpsnav.run(cpsnav.load_scenario(scenario), tmp_path / "inproc",
+                        transport="inproc")
+    print(f"\nfig20 {DURATION_S:g} s over 3 namespaces: {summary['content_hash']} "
+          f"(in process: {inproc.content_hash}); {wall:.1f} s with the namespaces")
+    assert summary["content_hash"] == inproc.content_hash
+
+
+def test_namespaces_are_removed_when_the_body_fails():
+    with pytest.raises(RuntimeError, match="the body failed"):  # noqa: PT012
+        with netns.lan(["a", "b"]) as ns:
+            sleeper = subprocess.Popen(["ip", "netns", "exec", ns["b"], "sleep", "600"],
+                                       start_new_session=True)
+            raise RuntimeError("the body failed")
+    assert sleeper.wait(10) is not None  # killed with its namespace
+    assert not [n for n in netns.namespaces() if n.startswith(f"{netns.PREFIX}{os.getpid()}-")]
+
+
+def test_leftovers_of_a_crashed_run_are_removed():
+    netns.require()
+    dead = next(pid for pid in range(4_000_000, 4_100_000) if not netns._pid_alive(pid))
+    name = f"{netns.PREFIX}{dead}-router"
+    netns.ip("netns", "add", name)
+    try:
+        assert name in netns.remove_leftovers()
+        assert name not in netns.namespaces()
+    finally:
+        if name in netns.namespaces():
+            netns.remove(name)
