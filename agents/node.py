@@ -12,7 +12,7 @@ import logging
 import sys
 from pathlib import Path
 
-from cpsnav.config import ScenarioConfig
+from cpsnav.config import ScenarioConfig, digest
 from cpsnav.errors import MessageError
 from cpsnav.nodes import node_factory
 from cpsnav.runtime.agent import serve
@@ -62,8 +62,8 @@ def run_node(config: ScenarioConfig, name: str, connect: str, prefix: str, mode:
     node = make(name)
     try:
         return serve(graph, name, node, connect, prefix, mode,
-                     config.sensor.width * config.sensor.height, probe, auth, router,
-                     insecure)
+                     config.sensor.width * config.sensor.height, digest(config), probe, auth,
+                     router, insecure)
     except MessageError as e:
         log.error("%s: malformed message on the bus: %s", name, e)
         return 1

@@ -4,6 +4,7 @@ Every model forbids unknown fields. `load_scenario` reads a YAML or JSON file an
 `ConfigError` naming the file, the field path and the offending value.
 """
 
+import hashlib
 import math
 import os
 import re
@@ -466,6 +467,12 @@ class ScenarioConfig(Strict):
 def validate_scenario(source: str, data: Any) -> ScenarioConfig:
     """Validate a scenario mapping; ConfigError naming `source`, the field path and the value."""
     return validate(ScenarioConfig, source, data)
+
+
+def digest(config: ScenarioConfig) -> str:
+    """16 hex digits of sha256 over the validated scenario: two hosts that loaded the same
+    scenario (file, `--set`s and run fields) have the same digest."""
+    return hashlib.sha256(config.model_dump_json(by_alias=True).encode()).hexdigest()[:16]
 
 
 def load_scenario(path: str | os.PathLike) -> ScenarioConfig:

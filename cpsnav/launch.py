@@ -40,7 +40,7 @@ from typing import Any
 
 from cpsnav import rundir
 from cpsnav.atomic import write_bytes_atomic
-from cpsnav.config import ScenarioConfig
+from cpsnav.config import ScenarioConfig, digest
 from cpsnav.endpoints import check_exposure
 from cpsnav.errors import ConfigError, Interrupted
 from cpsnav.graph import Graph
@@ -211,7 +211,8 @@ def _record(config: ScenarioConfig, graph: Graph, factory, out_dir: Path, run_id
                                        config.run.mode, [*(["--probe"] if probe else []),
                                                          *flags])
             outcome = run_zenoh(graph, config.run.mode, wire.run_prefix(run_id), recorder,
-                                commands, out_dir / "logs", line, timing, segments, routed)
+                                commands, out_dir / "logs", line, timing, segments, routed,
+                                digest(config))
             if "step_timing_ms" in timing:  # realtime: the controller's period jitter
                 timing["control_period_jitter_ms"] = _controller_jitter(graph, timing)
     finally:

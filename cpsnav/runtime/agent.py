@@ -1,14 +1,15 @@
 """The generic agent: one node bound to the Zenoh bus, one OS process.
 
-`serve(graph, name, node, connect, prefix, mode, pixels)` runs node `name` of `graph` (the entry
-point is `python -m agents.node --name NAME ...`, which builds the node from the scenario).
+`serve(graph, name, node, connect, prefix, mode, pixels, digest)` runs node `name` of
+`graph` (the entry point is `python -m agents.node --name NAME ...`, which builds the node
+from the scenario).
 
 The agent opens a loopback peer session connected to the launcher, or a client session of
-the run's router (with the credentials file its environment names,
-cpsnav.zenoh_session.AUTH_ENV), declares one wildcard
-inbox subscriber `<prefix>/in/<name>/**` (the hub's messages arrive in the order sent), in
-lockstep one subscriber to the batches of each upstream node, its publishers, then the
-liveliness token `<prefix>/alive/<name>` (ready).
+the run's router, with the run's credentials file; declares the token
+`<prefix>/config/<name>/<digest>` (the scenario it loaded), one wildcard inbox subscriber
+`<prefix>/in/<name>/**` (the hub's messages arrive in the order sent), in lockstep one
+subscriber to the batches of each upstream node, its publishers, then the liveliness token
+`<prefix>/alive/<name>` (ready).
 - lockstep: after `start`, once it sees the tokens of its downstream nodes and the
   recorder (so its session knows their subscribers: a peer learns a peer's declarations on
   their direct link, the token last), the agent runs every step its upstream nodes'
@@ -366,14 +367,16 @@ class Agent:
 
 
 def serve(graph: Graph, name: str, node: Node, connect: str, prefix: str, mode: str,
-          pixels: int, probe: bool = False, auth: Path | None = None, router: bool = False,
-          insecure: bool = False) -> int:
+          pixels: int, digest: str, probe: bool = False, auth: Path | None = None,
+          router: bool = False, insecure: bool = False) -> int:
     """Bind node `name` of `graph` to the bus at `connect` under `prefix`; run until
     stopped. `pixels`: the size of the scenario's depth images (the bound of a frame).
     `auth`: the run's credentials file; `router`: `connect` is the run's router
-    (cpsnav.zenoh_session.join_config)."""
+    (cpsnav.zenoh_session.join_config); `digest`: the scenario's (cpsnav.config.digest),
+    said by a token before the agent's `alive` one."""
     session = zenoh.open(join_config(connect, auth, router, insecure))
     agent = None
+    config_token = session.liveliness().declare_token(wire.config_key(prefix, name, digest))
     try:
         batch = type(node).MAX_STEPS_PER_BATCH
         sched = PeerSchedule(graph, name, batch) if mode == "lockstep" else None
@@ -393,5 +396,6 @@ def serve(graph: Graph, name: str, node: Node, connect: str, prefix: str, mode: 
     finally:
         if agent is not None:
             agent.close()
+        close_all_quietly(config_token.undeclare)
         close_quietly(session)
     return 0

@@ -46,8 +46,10 @@ class AgentProcesses:
     tokens."""
 
     def __init__(self, commands: dict[str, list[str]], watch: TokenWatch, prefix: str,
-                 log_dir: Path, env: dict[str, str], remote: dict[str, str] | None = None):
+                 log_dir: Path, env: dict[str, str], remote: dict[str, str] | None = None,
+                 configs: TokenWatch | None = None, digest: str | None = None):
         self.commands = commands
+        self.configs, self.digest = configs, digest  # the agents' scenario digests, the run's
         self.env = {**os.environ, **SINGLE_THREADED, **lifeline.launcher_env(), **env}
         self.remote = remote or {}
         self.names = (*commands, *self.remote)
@@ -89,13 +91,29 @@ class AgentProcesses:
         start = time.monotonic()
         while True:
             self.check()
-            missing = [k for k in self.names if k not in self._alive_names()]
+            alive = self._alive_names()
+            missing = [k for k in self.names if k not in alive or not self._same_scenario(k)]
             if not missing:
                 self.running = True
                 return time.monotonic() - start
             if time.monotonic() - start > timeout_s:
                 raise AgentFailure(self._missing(missing, timeout_s))
             self.watch.wait(0.05, count=len(self.names))
+
+    def _same_scenario(self, name: str) -> bool:
+        """True once agent `name`'s scenario digest is seen (if checked) and is the run's;
+        AgentFailure if it is another."""
+        if self.configs is None:
+            return True
+        seen = [key.rpartition("/")[2] for key in self.configs.alive
+                if key.rpartition("/")[0].endswith(f"/{name}")]
+        if seen and seen[0] != self.digest:
+            where = f" (host group {self.remote[name]})" if name in self.remote else ""
+            raise AgentFailure(
+                f"agent {name}{where} loaded another scenario (digest {seen[0]}, the run's "
+                f"{self.digest}): every host needs the same scenario file, --set and run "
+                f"fields")
+        return bool(seen)
 
     def _missing(self, missing: list[str], timeout_s: float) -> str:
         """What did not come up: the local agents (their logs) and the remote ones by host

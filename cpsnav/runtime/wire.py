@@ -17,6 +17,9 @@ prefix `cpsnav/<run id>`:
   `<prefix>/in/<node>/<port>` (the sender's emit, relayed by the channel). One wildcard
   subscriber per node sees them in the order sent;
 - `<prefix>/alive/<name>`: liveliness tokens (every node, the hub and the recorder);
+- `<prefix>/config/<node>/<digest>`: a liveliness token of every agent, declared before its
+  `alive` one: the digest of the scenario it loaded (cpsnav.config.digest), which the hub
+  checks against its own (a host with another scenario file would record another run);
 - `<prefix>/probe/<node>/batch|bulk`: with `--probe` (lockstep), a raw 8-byte Zenoh sample
   (PROBE, the sender's stamp) sent just before each batch or bulk on the same sessions, so
   the bus hop can be compared with a raw Zenoh hop on the same link at the same moment.
@@ -269,6 +272,10 @@ PROBE = struct.Struct("<q")  # a probe's payload: the sender's monotonic ns befo
 
 def alive_key(prefix: str, name: str) -> str:
     return f"{prefix}/alive/{name}"
+
+
+def config_key(prefix: str, node: str, digest: str) -> str:
+    return f"{prefix}/config/{node}/{digest}"
 
 
 def split_key(key: str) -> tuple[str, str]:

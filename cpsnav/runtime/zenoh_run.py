@@ -212,7 +212,7 @@ def _lockstep_report(node: str, names: tuple[str, ...], payload: bytes) -> dict:
 def run_zenoh(graph: Graph, mode: str, prefix: str, recorder,
               agent_commands: Callable[[str], dict[str, list[str]]], log_dir: Path, line,
               timing: dict, segments: SegmentLog | None = None,
-              routed: Routed | None = None) -> tuple[str, str | None]:
+              routed: Routed | None = None, digest: str | None = None) -> tuple[str, str | None]:
     """Run `graph` over Zenoh with one agent process per node; (status, error). `recorder`
     is the recorder process's Sink; `line` the live status line (update, restart, stop);
     measurements go into `timing` (see cpsnav.launch). Every session of the run presents
@@ -220,19 +220,20 @@ def run_zenoh(graph: Graph, mode: str, prefix: str, recorder,
     with `routed` (a run through a router, whose remote agents are not started here) the
     credentials it names. `segments` records the shared-memory segments the run's processes
     map, once all are alive and again before they are stopped (the caller removes them after
-    the run, cpsnav.runtime.shm)."""
+    the run, cpsnav.runtime.shm). `digest`: the scenario's (cpsnav.config.digest), which
+    every agent's must be (None: not checked)."""
     if routed is not None:
         return _run(graph, mode, prefix, recorder, agent_commands, log_dir, line, timing,
-                    routed.auth, segments or SegmentLog(), routed)
+                    routed.auth, segments or SegmentLog(), routed, digest)
     with run_credentials() as auth:
         return _run(graph, mode, prefix, recorder, agent_commands, log_dir, line, timing, auth,
-                    segments or SegmentLog())
+                    segments or SegmentLog(), None, digest)
 
 
 def _run(graph: Graph, mode: str, prefix: str, recorder,
          agent_commands: Callable[[str], dict[str, list[str]]], log_dir: Path, line,
          timing: dict, auth: Path | None, segments: SegmentLog,
-         routed: Routed | None = None) -> tuple[str, str | None]:
+         routed: Routed | None = None, digest: str | None = None) -> tuple[str, str | None]:
     """`run_zenoh` with the credentials file `auth`."""
     ep = endpoint(free_port()) if routed is None else routed.router
     timing["endpoint"] = ep
@@ -248,9 +249,13 @@ def _run(graph: Graph, mode: str, prefix: str, recorder,
         opened.append(session.liveliness().declare_token(wire.alive_key(prefix, "hub")).undeclare)
         watch = TokenWatch(session, wire.alive_key(prefix, "*"))
         opened.append(watch.close)
+        configs = None if digest is None else TokenWatch(session, wire.config_key(prefix, "*",
+                                                                                  "*"))
+        if configs is not None:
+            opened.append(configs.close)
         agents = AgentProcesses(agent_commands(ep), watch, prefix, log_dir,
                                 {} if auth is None else {AUTH_ENV: str(auth)},
-                                None if routed is None else routed.remote)
+                                None if routed is None else routed.remote, configs, digest)
         if mode == "lockstep":
             recorder.attach_bus(ep, prefix, auth, routed is not None,
                                 routed is not None and routed.insecure)
