@@ -16,6 +16,7 @@ from cpsnav import api
 from cpsnav.cli import out_folder
 from cpsnav.cli.config import add_set
 from cpsnav.cli.hosts import add_bus_flags, credentials
+from cpsnav.errors import ConfigError
 from cpsnav.launch import Hosts
 from cpsnav.record import expect
 
@@ -67,7 +68,11 @@ def _run(args: argparse.Namespace) -> int:
     expect.check(expectations, config)  # before anything starts: exit 2
     out_dir = out_folder(args.out) if args.out else out_folder(str(api.default_out(config)),
                                                                 "output folder")
-    hosts = Hosts(args.connect, args.run, credentials(args), args.insecure)
+    if args.auth and config.deployment is None:
+        raise ConfigError(f"--auth {args.auth}: a run on one host makes its own credentials; "
+                          f"only a deployment over several hosts is given them")
+    auth = None if config.deployment is None else credentials(args)
+    hosts = Hosts(args.connect, args.run, auth, args.insecure)
     summary = api.run(config, out_dir, status=True, overwrite=args.overwrite, hosts=hosts)
     print(format_summary(summary.data, out_dir))
     if not expectations:

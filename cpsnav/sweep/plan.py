@@ -88,9 +88,11 @@ def _cells(dims: list[Dim]) -> list[tuple[tuple[str, Any], ...]]:
 
 
 def run_key(config: ScenarioConfig) -> str:
-    """The hash of the scenario (its transport left out) and the cpsnav version."""
+    """The hash of the scenario (its transport and deployment, which change no result, left
+    out) and the cpsnav version."""
     data = config.model_dump(mode="json", by_alias=True)
     data["run"].pop("transport")
+    data.pop("deployment")
     text = json.dumps({"config": data, "cpsnav": metadata.version("cpsnav")}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
