@@ -169,3 +169,31 @@ def test_the_launcher_refuses_a_remote_agent_with_another_scenario(router, tmp_p
         assert "agent guidance (host group robot) loaded another scenario" in done.stdout
     finally:
         _stop(agents)
+
+
+def test_a_remote_agent_that_dies_mid_run_is_named(router, tmp_path):
+    ep, creds = router
+    agents = {name: _cpsnav("agent", name, "--config", FIG20, "--duration", "30", "--set",
+                            _deployment(ep, f", ready_timeout_s: {READY_S}"), "--run", "r3",
+                            "--auth", str(creds), log=tmp_path / f"{name}.log")
+              for name in ("sensor", "guidance", "plant")}
+    err = tmp_path / "launcher.err"
+    with open(err, "wb") as log:
+        launcher = subprocess.Popen(
+            [sys.executable, "-m", "cpsnav.cli", "run", FIG20, "--duration", "30", "--set",
+             _deployment(ep, f", ready_timeout_s: {READY_S}"), "--run", "r3", "--auth",
+             str(creds), "--out", str(tmp_path / "r3")],
+            cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE,
+            stderr=log, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while "RTF" not in err.read_text():  # the status line: the run is under way
+            assert launcher.poll() is None and time.monotonic() < deadline, err.read_text()
+            time.sleep(0.05)
+        agents["plant"].kill()
+        out, _ = launcher.communicate(timeout=60)
+        assert launcher.returncode == 1
+        assert ("status aborted (remote agent plant (host group robot) lost its liveliness "
+                "token (died, hung or disconnected))") in out
+    finally:
+        _stop([launcher, *agents.values()])
