@@ -9,6 +9,7 @@
 """
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -18,6 +19,19 @@ from cpsnav.overrides import load_config, parse_assignment
 from cpsnav.record.run_summary import Summary
 
 RUNS_DIR = Path("out/runs")
+
+
+@dataclass(frozen=True)
+class Hosts:
+    """How a run over several hosts (a scenario with a deployment) is joined: the router's
+    endpoint (None: the deployment's), the run id every process of the run is given (None: a
+    new one), the credentials file every session presents (None: none) and whether plain TCP
+    off loopback is allowed."""
+
+    connect: str | None = None
+    run_id: str | None = None
+    auth: Path | None = None
+    insecure: bool = False
 
 
 def load_scenario(path: str | os.PathLike, sets: list[str] = (),
@@ -40,11 +54,11 @@ def default_out(config: ScenarioConfig) -> Path:
 def run(config: ScenarioConfig, out: str | os.PathLike | None = None, *,
         seed: int | None = None, transport: Literal["zenoh", "inproc"] | None = None,
         mode: Literal["lockstep", "realtime"] | None = None, duration: float | None = None,
-        status: bool = False, overwrite: bool = False, hosts=None) -> Summary:
+        status: bool = False, overwrite: bool = False, hosts: Hosts | None = None) -> Summary:
     """Run `config` (with the run fields given replaced) into `out` (default_out if None);
     the run's Summary. `status`: draw the live status line on stderr. A folder that holds a
     run is replaced, once the new run is written, only with `overwrite` (ConfigError before
-    the run otherwise). `hosts` (a cpsnav.launch.Hosts): how to join a run whose scenario
+    the run otherwise). `hosts`: how to join a run whose scenario
     has a deployment over several hosts (router, run id, credentials, --insecure)."""
     from cpsnav import launch
 

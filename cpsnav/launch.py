@@ -17,7 +17,7 @@ the run with status "aborted" and an error naming the cause; what was recorded i
 live status line (~4 Hz, `\\r`) on stderr shows sim time, real-time factor, losses and the
 monitor's state.
 
-A run over several hosts (the scenario's `deployment:` section, a `Hosts` given): every
+A run over several hosts (the scenario's `deployment:` section, a cpsnav.api.Hosts given): every
 session of the run is a client of the router (`deployment.router` or `Hosts.connect`); the
 launcher starts the recorder and the nodes of its own host group, each other group's nodes
 are started on their host (`cpsnav agent NAME --run RUN_ID`) under the same run id, and the
@@ -34,7 +34,6 @@ control_period_jitter_ms; every run node_drops (what nodes dropped themselves, c
 import secrets
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -54,18 +53,6 @@ from cpsnav.zenoh_session import check_credentials
 STATUS_EVERY_S = 0.25
 LOG_EVERY_S = 2.0  # s, between plain status lines when stderr is not a terminal
 RECORDER_COMMAND = [sys.executable, "-m", "agents.recorder"]
-
-
-@dataclass(frozen=True)
-class Hosts:
-    """How a run over several hosts is joined: the router's endpoint (None: the deployment's),
-    the run id every process of the run is given (None: a new one), the credentials file
-    every session presents (None: none) and whether plain TCP off loopback is allowed."""
-
-    connect: str | None = None
-    run_id: str | None = None
-    auth: Path | None = None
-    insecure: bool = False
 
 
 class StatusLine:
@@ -129,20 +116,19 @@ class StatusLine:
 
 
 def run(config: ScenarioConfig, out_dir: Path, status: bool = True,
-        probe: bool = False, overwrite: bool = False, hosts: Hosts | None = None) -> dict[str, Any]:
+        probe: bool = False, overwrite: bool = False, hosts=None) -> dict[str, Any]:
     """Run the scenario; write run.mcap and summary.json into out_dir; return the summary.
     The run is written into a partial folder beside out_dir and moved into place once its
     summary is written (cpsnav.rundir); ConfigError before anything starts if out_dir holds
     a run and `overwrite` is not given. `probe` (Zenoh, lockstep): the agents send a raw
     Zenoh probe before each batch, and the summary gives their one-way latency beside the
-    bus hops' (benchmarks/graph_speed.py). `hosts`: how to join a run over several hosts
-    (the scenario's deployment); ConfigError (InsecureEndpoint) before anything starts if
-    it cannot be."""
+    bus hops' (benchmarks/graph_speed.py). `hosts` (a cpsnav.api.Hosts): how to join a run
+    over several hosts (the scenario's deployment); ConfigError (InsecureEndpoint) before
+    anything starts if it cannot be."""
     out_dir = Path(out_dir)
     rundir.check_free(out_dir, overwrite)
     graph, factory = node_factory(config)
-    hosts = hosts or Hosts()
-    run_id = hosts.run_id or secrets.token_hex(16)  # the key prefix cpsnav/<run id>
+    run_id = (hosts and hosts.run_id) or secrets.token_hex(16)  # the key prefix cpsnav/<run id>
     routed = _routed(config, hosts, run_id)
     with rundir.Staging(out_dir, run_id) as stage:
         previous = signals.install()
@@ -155,12 +141,14 @@ def run(config: ScenarioConfig, out_dir: Path, status: bool = True,
     return summary
 
 
-def _routed(config: ScenarioConfig, hosts: Hosts, run_id: str):
+def _routed(config: ScenarioConfig, hosts, run_id: str):
     """The Routed run of a scenario with a deployment over Zenoh (None: a run on this
-    host); ConfigError if it cannot be joined as `hosts` says."""
+    host); ConfigError if it cannot be joined as `hosts` (a cpsnav.api.Hosts) says."""
+    from cpsnav.api import Hosts
     from cpsnav.runtime.zenoh_run import Routed
 
     wire.run_prefix(run_id)  # a valid id
+    hosts = hosts or Hosts()
     deployment = config.deployment
     if deployment is None or config.run.transport == "inproc":
         if hosts.connect is not None:

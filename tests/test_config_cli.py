@@ -207,7 +207,7 @@ def launch(monkeypatch):
     stub.calls = []
     stub.result = {}
 
-    def run(config, out_dir, status=True, overwrite=False):
+    def run(config, out_dir, status=True, overwrite=False, hosts=None):
         stub.calls.append((config, out_dir))
         return {**SUMMARY, **stub.result}
 

@@ -17,7 +17,6 @@ from cpsnav.cli import out_folder
 from cpsnav.cli.config import add_set
 from cpsnav.cli.hosts import add_bus_flags, credentials
 from cpsnav.errors import ConfigError
-from cpsnav.launch import Hosts
 from cpsnav.record import expect
 
 RUN_FIELDS = ("seed", "mode", "transport", "duration_s")  # flags applied after every --set
@@ -72,7 +71,7 @@ def _run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--auth {args.auth}: a run on one host makes its own credentials; "
                           f"only a deployment over several hosts is given them")
     auth = None if config.deployment is None else credentials(args)
-    hosts = Hosts(args.connect, args.run, auth, args.insecure)
+    hosts = api.Hosts(args.connect, args.run, auth, args.insecure)
     summary = api.run(config, out_dir, status=True, overwrite=args.overwrite, hosts=hosts)
     print(format_summary(summary.data, out_dir))
     if not expectations:
