@@ -6,7 +6,8 @@ A `FateRecord` is one decision: link, seq, t_send, fate, model state, t_deliver.
 - fate "dropped": it never arrives (t_deliver is None). state "rate" marks a message the
   link's down-sampler skipped at the sender; any other state is the loss model's.
 
-`LinkCounters` accumulates records. Messages skipped by the down-sampler never entered the
+`LinkCounters` accumulates records; a copy (state "duplicate") was not sent and is not
+counted. Messages skipped by the down-sampler never entered the
 channel, so they count in `sent`, `dropped` and `rate_skipped` but not in `loss_rate` or
 `max_burst`, which describe the channel only.
 """
@@ -17,6 +18,7 @@ from typing import Any, Literal
 Fate = Literal["delivered", "dropped", "late"]
 FATES: tuple[Fate, ...] = ("delivered", "dropped", "late")
 RATE_STATE = "rate"
+COPY_STATE = "duplicate"  # a second arrival of a message (a duplicate fault, cpsnav.faults)
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,6 +76,8 @@ class LinkCounters:
     _burst: int = 0
 
     def add(self, record: FateRecord) -> None:
+        if record.state == COPY_STATE:
+            return
         self.sent += 1
         if record.fate == "delivered":
             self.delivered += 1

@@ -13,6 +13,7 @@ from pydantic import Field, field_validator, model_validator
 
 from channel.config import ChannelConfig, check_link_name
 from cpsnav.configbase import Strict, read_mapping, validate
+from cpsnav.fault_config import NODE_FAULTS, FaultConfig
 from cpsnav.loader import is_import_path
 
 PositiveFloat = Annotated[float, Field(gt=0)]
@@ -381,6 +382,7 @@ class ScenarioConfig(Strict):
     monitor: MonitorConfig = MonitorConfig()
     recording: RecordingConfig = RecordingConfig()
     run: RunConfig = RunConfig()
+    faults: list[FaultConfig] = []
 
     @field_validator("name")
     @classmethod
@@ -389,6 +391,27 @@ class ScenarioConfig(Strict):
             raise ValueError("the name goes into paths (out/runs/<name>-seed<seed>): up to 100 "
                              "letters, digits, '_', '.', '-', not starting with '.'")
         return v
+
+    @model_validator(mode="after")
+    def _faults_name_the_graph(self) -> "ScenarioConfig":
+        nodes, edges = self.graph.nodes, {e.label for e in self.graph.edges}
+        for i, f in enumerate(self.faults):
+            where = f"faults[{i}] ({f.kind})"
+            if f.kind in NODE_FAULTS:
+                if f.node not in nodes:
+                    raise ValueError(f"{where}: no node {f.node!r}; nodes: {', '.join(nodes)}")
+                if nodes[f.node].kind == "plant":
+                    raise ValueError(f"{where}: {f.node} is the plant, the physical robot and "
+                                     f"its world, which cannot crash or stall")
+            elif f.edge not in edges:
+                raise ValueError(f"{where}: no edge {f.edge!r}; edges: {', '.join(edges)}")
+            if f.at_s >= self.run.duration_s:
+                raise ValueError(f"{where}: at_s {f.at_s} is not within the run (duration_s "
+                                 f"{self.run.duration_s})")
+        if self.faults and self.run.mode == "realtime" and self.run.transport == "zenoh":
+            raise ValueError("faults are simulated-time events: they need run.mode lockstep "
+                             "over Zenoh (realtime runs them only with run.transport inproc)")
+        return self
 
 
 # --- loading -----------------------------------------------------------------------------

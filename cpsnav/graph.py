@@ -9,13 +9,15 @@ before anything starts. The runtime takes a Graph and never looks at node kinds.
 """
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from channel.config import ChannelConfig
 from channel.link import Link
 from channel.specs import ReceiverSpec
 from cpsnav.config import ScenarioConfig
 from cpsnav.errors import ConfigError
+from cpsnav.fault_config import FaultConfig
+from cpsnav.faults import EdgeFaults, edge_faults
 from cpsnav.node import NS_PER_S, NodeSpec
 
 
@@ -49,12 +51,14 @@ def _problem(source: str, where: str, message: str, value: object) -> ConfigErro
 
 @dataclass(frozen=True)
 class Graph:
-    """Nodes by name (config order), edges in config order, the run's end and seed."""
+    """Nodes by name (config order), edges in config order, the run's end and seed, the
+    scenario's faults."""
 
     nodes: dict[str, GraphNode]
     edges: list[Edge]
     end_ns: int
     seed: int
+    faults: list[FaultConfig] = field(default_factory=list)
 
     @classmethod
     def build(cls, config: ScenarioConfig, specs: Mapping[str, NodeSpec],
@@ -87,13 +91,17 @@ class Graph:
                                f"of {dst_node}: {sorted(dst.zero_inputs) or 'none'}): use "
                                f"'hold'", policy)
             edges.append(Edge(i, e.label, src_node, src_port, dst_node, dst_port, e.channel))
-        return cls(nodes, edges, end_ns(config), config.run.seed)
+        return cls(nodes, edges, end_ns(config), config.run.seed, list(config.faults))
 
     def links(self) -> dict[str, Link]:
         """One Link per edge, seeded by the run seed and keyed by the edge name (an ideal
         edge delivers everything at once)."""
         return {e.name: Link(e.name, e.channel or ChannelConfig(), self.seed)
                 for e in self.edges}
+
+    def edge_faults(self) -> dict[str, EdgeFaults]:
+        """Fresh EdgeFaults (cpsnav.faults) of the edges that have any, by edge name."""
+        return edge_faults(self.seed, self.faults)
 
     def input_rates(self, node: str) -> dict[str, float]:
         """The rate of the node that feeds each connected input of `node`."""

@@ -182,6 +182,9 @@ def _run_inproc(graph: Graph, factory, mode: str, recorder, line: StatusLine,
     timing["sim_time_s"] = result.sim_time_s
     timing["wall_time_s"] = result.wall_time_s
     timing["node_drops"] = result.node_drops
+    if graph.faults:
+        timing["fault_rejected"] = result.fault_rejected
+        timing["fault_missed_steps"] = result.fault_missed_steps
     if result.traceback:
         sys.stderr.write(result.traceback)
     return result.status, result.error

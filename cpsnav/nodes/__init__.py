@@ -12,6 +12,7 @@ from collections.abc import Callable
 from cpsnav.config import ScenarioConfig
 from cpsnav.configbase import validate
 from cpsnav.errors import ConfigError
+from cpsnav.faults import with_node_faults
 from cpsnav.graph import Graph
 from cpsnav.loader import is_import_path, load_object
 from cpsnav.node import Node, NodeSpec, declared_rate_hz, spec_of
@@ -93,13 +94,14 @@ def resolve_graph(config: ScenarioConfig, source: str = "<scenario>") -> Graph:
 
 
 def node_factory(config: ScenarioConfig) -> tuple[Graph, Callable[[str], Node]]:
-    """The scenario's Graph and a factory that builds a fresh node by name."""
+    """The scenario's Graph and a factory that builds a fresh node by name (with its crash
+    and stall faults, cpsnav.faults)."""
     resolved = _Resolved(config, "<scenario>")
 
     def make(name: str) -> Node:
         return resolved.classes[name](resolved.context(name))
 
-    return resolved.graph, make
+    return resolved.graph, with_node_faults(make, config.faults) if config.faults else make
 
 
 def make_node(name: str, config: ScenarioConfig) -> Node:

@@ -31,6 +31,7 @@ from cpsnav.record.mcap_writer import ChunkedWriter
 WORLD_FRAME = "world"
 CAMERA_FRAME = "kinect"
 FATE_SCHEMA = "cpsnav.FateRecord"
+FAULT_SCHEMA = "cpsnav.FaultEvent"
 
 # --- jsonschemas ---------------------------------------------------------------------------
 
@@ -108,6 +109,8 @@ SCHEMAS: dict[str, dict] = {
     **{f"cpsnav.{cls.__name__}": message_schema(cls) for cls in TYPES.values()},
     FATE_SCHEMA: _object(FATE_SCHEMA, link=_STRING, seq={"type": "integer"}, t_send=_NUMBER,
                          fate=_STRING, state=_STRING, t_deliver=_NUMBER),
+    FAULT_SCHEMA: _object(FAULT_SCHEMA, t=_NUMBER, index={"type": "integer"}, kind=_STRING,
+                          target=_STRING, phase=_STRING),
 }
 
 # --- message conversions -------------------------------------------------------------------

@@ -8,7 +8,9 @@ Parameters: config.recording (depth_every_n, depth_scale, flush_s).
 
 Topics: /<node>/<port> for every emit (so /sensor/frame holds the depth images, and
 /monitor/signals and /monitor/holds the monitor's samples and loss holds), /channel/fates (the
-FateRecords of the edges with a channel), /scene (the obstacles, once at t = 0). An ideal edge
+FateRecords of the edges with a channel), /scene (the obstacles, once at t = 0), /faults (the
+start and end of each of the scenario's faults, cpsnav.faults, written once the recorded
+stream has reached its time, so an aborted run lists only what happened). An ideal edge
 (`channel: null`) delivers every message at once, so its fates say nothing the emits do not:
 they are counted (summary.json links) and hashed like every fate, but not written to run.mcap.
 Depth frames are hashed in full but recorded every depth_every_n-th (by the emit's seq), scaled
@@ -27,6 +29,7 @@ from typing import Any, Literal
 from channel.records import FateRecord
 from cpsnav.atomic import write_json_atomic
 from cpsnav.config import ScenarioConfig
+from cpsnav.faults import events
 from cpsnav.messages import DepthFrame, Message, Pose, encode
 from cpsnav.record import mcap_out
 from cpsnav.record.hashing import ContentHash
@@ -39,6 +42,7 @@ RUN_METADATA = "cpsnav.run"
 META_METADATA = "cpsnav.meta"
 SCENE_TOPIC = "/scene"
 FATES_TOPIC = "/channel/fates"
+FAULTS_TOPIC = "/faults"
 _clock = time.monotonic
 
 
@@ -71,6 +75,7 @@ class Recorder:
         self._fates = 0
         self._ideal = frozenset(e.label for e in config.graph.edges if e.channel is None)
         self._closed = False
+        self._fault_events = events(config.faults)  # those not written yet, in time order
         self._out.metadata(RUN_METADATA, {
             "config": config.model_dump_json(by_alias=True),
             "seed": str(config.run.seed),
@@ -101,6 +106,7 @@ class Recorder:
             self._hash.add_emit(t_ns, node, port, seq, data)
             self._summary.add_emit(t_ns, msg)
             self._record(node, port, t_ns, seq, msg)
+            self._record_faults(t_ns)
             self._maybe_flush()
 
     def on_fate(self, edge: str, record: FateRecord) -> None:
@@ -148,6 +154,7 @@ class Recorder:
         check_timing(timing)
         with self._lock:
             self._check_open()
+            self._record_faults(round(float(timing["sim_time_s"]) * 1e9))
             try:
                 summary = self._summary.build(self.config, status, error, timing,
                                               self._hash.hexdigest())
@@ -175,6 +182,13 @@ class Recorder:
         else:
             data = mcap_out.message_data(msg)
         self._out.write(self._channel(node, port, msg), t_ns, data, seq)
+
+    def _record_faults(self, t_ns: int) -> None:
+        """Write the fault events up to t_ns on /faults."""
+        while self._fault_events and self._fault_events[0].t_ns <= t_ns:
+            event = self._fault_events.pop(0)
+            channel = self._out.channel(FAULTS_TOPIC, mcap_out.FAULT_SCHEMA)
+            self._out.write(channel, event.t_ns, mcap_out.to_json(event.to_dict()), event.index)
 
     def _channel(self, node: str, port: str, msg: Message) -> int:
         """The channel of /<node>/<port> (registered with the schema of `msg` on first use)."""

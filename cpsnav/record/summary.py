@@ -17,6 +17,9 @@ Definitions:
 - versions: Python and the distributions the content hash depends on (cpsnav.versions).
 - monitor: the loss holds' verdicts, the theorems and the normal-gap diagnostics, from the
   monitor's LossHold records and MonitorSamples (cpsnav.record.monitor_summary).
+- faults (only when the scenario has any, cpsnav.faults): each fault with its window; the
+  fate records each edge fault marked, per edge and state; the corrupted messages the
+  receivers rejected, per edge; the steps each crashed or stalled node missed.
 """
 
 import bisect
@@ -28,6 +31,7 @@ from typing import Any
 from channel.records import RATE_STATE, FateRecord, LinkCounters
 from cpsnav.config import ScenarioConfig
 from cpsnav.control.tracking import tracking_error
+from cpsnav.faults import CORRUPT, DUPLICATE, PARTITION, REORDER
 from cpsnav.loss_holds import CHECKS
 from cpsnav.messages import Collision, LossHold, Message, MonitorSample, Reference, Truth
 from cpsnav.record.monitor_summary import monitor_summary
@@ -35,6 +39,8 @@ from cpsnav.versions import versions
 
 LINK_FIELDS = ("sent", "delivered", "dropped", "late", "loss_rate", "max_burst")
 TIMING_KEYS = ("mode", "transport", "sim_time_s", "wall_time_s")
+FAULT_KEYS = ("fault_rejected", "fault_missed_steps")  # timing keys that go into `faults`
+FAULT_STATES = (PARTITION, DUPLICATE, REORDER, CORRUPT)
 SUMMARY_KEYS = ("seed", "mode", "transport", "sim_time_s", "wall_time_s", "real_time_factor",
                 "status", "error", "collided", "collisions", "min_clearance_m",
                 "distance_travelled_m", "links", "monitor", "tracking", "versions",
@@ -160,8 +166,26 @@ class SummaryBuilder:
             "content_hash": content_hash,
         }
         assert tuple(summary) == SUMMARY_KEYS
-        summary.update({k: v for k, v in timing.items() if k not in TIMING_KEYS})
+        if config.faults:
+            summary["faults"] = self.faults(config, timing)
+        summary.update({k: v for k, v in timing.items()
+                        if k not in TIMING_KEYS and k not in FAULT_KEYS})
         return json_safe(summary)
+
+    def faults(self, config: ScenarioConfig, timing: dict[str, Any]) -> dict[str, Any]:
+        """The summary's `faults` (see the module's docstring)."""
+        marked: dict[str, dict[str, int]] = {}
+        for r in self.fates:
+            if r.state in FAULT_STATES:
+                by_state = marked.setdefault(r.link, {})
+                by_state[r.state] = by_state.get(r.state, 0) + 1
+        return {
+            "list": [{"kind": f.kind, "target": getattr(f, "node", None) or f.edge,
+                      "at_s": f.at_s, "until_s": f.until_s} for f in config.faults],
+            "messages": {link: dict(sorted(c.items())) for link, c in sorted(marked.items())},
+            "rejected": dict(sorted(timing.get("fault_rejected", {}).items())),
+            "missed_steps": dict(sorted(timing.get("fault_missed_steps", {}).items())),
+        }
 
 
 def check_timing(timing: dict[str, Any]) -> None:

@@ -44,6 +44,7 @@ import numpy as np
 import zenoh
 
 from cpsnav.errors import MessageError, ProtocolError, Rejected
+from cpsnav.faults import crc, missed_steps
 from cpsnav.graph import Graph
 from cpsnav.messages import encode
 from cpsnav.node import NS_PER_S, Delivery, Node, NodeSpec, check_emit, drop_counts, step_time
@@ -230,7 +231,9 @@ class Agent:
             self._send("bulk", chunks, sched.progress_ns, items, fates)
         report = {"node": self.name, "steps": sched.next, "hop_ns": hops, "busy_ns": busy,
                   "probe_ns": self.probe_ns, "probes_malformed": self.probes_malformed,
-                  "malformed_dropped": self.drops.counts, "node_drops": drop_counts(self.node)}
+                  "malformed_dropped": self.drops.counts, "node_drops": drop_counts(self.node),
+                  "fault_rejected": sched.rejected, "fault_missed_steps": missed_steps(
+                      {self.name: self.node})}
         self.pubs["report"].put(wire.encode_report(report), attachment=wire.ReportHeader().pack())
         while not self.stop.is_set():  # until stop: late batches of upstream nodes are ignored
             item = self._next(_POLL_S)
@@ -278,7 +281,7 @@ class Agent:
                 data = encode(e.msg)
                 seq = self.seq[e.port]
                 self.seq[e.port] = seq + 1
-                items.append(wire.Item(e.port, t_ns, seq, len(data)))
+                items.append(wire.Item(e.port, t_ns, seq, len(data), crc(data)))
                 chunks.append(data)
         fates = sched.route(items)
         busy = time.monotonic_ns() - begin
@@ -371,7 +374,7 @@ def serve(graph: Graph, name: str, node: Node, connect: str, prefix: str, mode: 
     session = zenoh.open(loopback_config(connect=[connect], auth=env_credentials()))
     agent = None
     try:
-        batch = type(node).MAX_STEPS_PER_BATCH
+        batch = node.MAX_STEPS_PER_BATCH
         sched = PeerSchedule(graph, name, batch) if mode == "lockstep" else None
         upstream = [] if sched is None else sorted(sched.progress)
         stream = "batch" if sched is None else sched.stream

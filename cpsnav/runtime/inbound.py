@@ -6,9 +6,11 @@ on its key (`type`); a message must fit its port's `max_bytes` (`size`), decode 
 be of the port's type (`type`), have a non-empty image (`shape`), finite values (`non_finite`)
 and a t within the run and not after its envelope's step time (`time`); a batch's progress
 must lie within the sender's steps and never go back (`progress`), its emits before that
-progress (`time`) and its fates refer to edges of the sender (`sender`). A failed check is a
-Rejected error; `Drops` counts it per port and reason and logs at most one line per reason
-per second, and the receiver goes on.
+progress (`time`), its fates refer to edges of the sender (`sender`) and the bytes of each
+message delivered to the receiver have the CRC-32 the sender stamped (`checksum`; a message
+that a corrupt fault flipped is rejected by that check and counted apart, per edge). A failed
+check is a Rejected error; `Drops` counts it per port and reason and logs at most one line per
+reason per second, and the receiver goes on.
 """
 
 import logging
@@ -17,7 +19,8 @@ import time
 from dataclasses import fields
 
 from cpsnav.errors import MessageError, Rejected
-from cpsnav.messages import DepthFrame, Message, Truth, decode, max_bytes
+from cpsnav.faults import crc, flip_bits
+from cpsnav.messages import DepthFrame, Message, Truth, decode, encode, max_bytes
 from cpsnav.node import NS_PER_S, NodeSpec, node_drops
 from cpsnav.runtime import wire
 
@@ -95,6 +98,31 @@ class MessageCheck:
         if not 0 <= msg.t * NS_PER_S <= t_ns + 1_000:  # 1 us: the float's rounding
             raise Rejected("time", f"t = {msg.t} s outside [0, its step {t_ns} ns]")
         return msg
+
+
+def check_crc(data: bytes, expected: int) -> None:
+    """Rejected (`checksum`) unless `data` has the CRC-32 its sender stamped."""
+    if crc(data) != expected:
+        raise Rejected("checksum", f"CRC-32 {crc(data):08x}, the sender stamped {expected:08x}")
+
+
+def reject_corrupted(data: bytes, expected: int, bits: int, seed: int, edge: str,
+                     seq: int) -> None:
+    """What a receiver does with a message its link corrupted (a corrupt fault,
+    cpsnav.faults): it checks the flipped bytes, and the check rejects them. RuntimeError if
+    it does not: CRC-32 detects every burst of up to 32 bits, so that would be a bug."""
+    try:
+        check_crc(flip_bits(data, bits, seed, edge, seq), expected)
+    except Rejected:
+        return
+    raise RuntimeError(f"{edge} seq {seq}: a corrupted message passed the CRC-32 check")
+
+
+def corrupted_delivery(msg: Message, bits: int, seed: int, edge: str, seq: int) -> None:
+    """The in-process bus's corrupted delivery: `msg` encoded and stamped as a sender does,
+    then rejected as a receiver does (`reject_corrupted`)."""
+    data = encode(msg)
+    reject_corrupted(data, crc(data), bits, seed, edge, seq)
 
 
 def _check_values(msg: Message) -> None:

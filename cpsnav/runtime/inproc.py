@@ -12,6 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
+from cpsnav.faults import missed_steps
 from cpsnav.graph import Graph
 from cpsnav.node import NS_PER_S, Emit, Node, check_emit, drop_counts, node_drops
 from cpsnav.runtime.lockstep import Grant, LockstepScheduler
@@ -26,7 +27,8 @@ _sleep = time.sleep
 @dataclass
 class RunOutcome:
     """How a run ended: status, error text (None when completed), times, steps per node,
-    what the nodes dropped themselves (cpsnav.node.node_drops)."""
+    what the nodes dropped themselves (cpsnav.node.node_drops); with faults (cpsnav.faults),
+    the corrupted messages rejected per edge and the steps each faulty node missed."""
 
     status: Literal["completed", "aborted"]
     error: str | None
@@ -35,6 +37,8 @@ class RunOutcome:
     steps: dict[str, int] = field(default_factory=dict)
     traceback: str | None = None
     node_drops: dict[str, dict[str, int]] = field(default_factory=dict)
+    fault_rejected: dict[str, int] = field(default_factory=dict)
+    fault_missed_steps: dict[str, int] = field(default_factory=dict)
 
 
 class _Run:
@@ -113,6 +117,8 @@ class _Run:
             steps={} if sched is None else {n: sched.steps_done(n) for n in sched.nodes},
             traceback=tb,
             node_drops=node_drops({n: drop_counts(node) for n, node in self.nodes.items()}),
+            fault_rejected={} if sched is None else dict(sched.rejected),
+            fault_missed_steps=missed_steps(self.nodes),
         )
 
 

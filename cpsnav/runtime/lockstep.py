@@ -31,9 +31,11 @@ from dataclasses import dataclass
 
 from channel.link import Link
 from channel.records import FateRecord
+from cpsnav.faults import CORRUPT, EdgeFaults, decide
 from cpsnav.graph import Graph
 from cpsnav.messages import Message
 from cpsnav.node import NS_PER_S, Delivery, Emit, step_time, step_times
+from cpsnav.runtime.inbound import corrupted_delivery
 
 
 class StepInboxes:
@@ -93,6 +95,7 @@ class Routed:
 class _Route:
     edge: str
     link: Link
+    faults: EdgeFaults | None
     dst: "_NodeState"
     dst_port: str
 
@@ -124,10 +127,13 @@ class LockstepScheduler:
         }
         self.nodes: tuple[str, ...] = tuple(self._nodes)
         self.links = graph.links()
+        faults = graph.edge_faults()
+        self.seed = graph.seed
+        self.rejected: dict[str, int] = {}  # corrupted messages the receivers rejected, by edge
         for e in graph.edges:
             src, dst = self._nodes[e.src_node], self._nodes[e.dst_node]
             src.routes.setdefault(e.src_port, []).append(
-                _Route(e.name, self.links[e.name], dst, e.dst_port)
+                _Route(e.name, self.links[e.name], faults.get(e.name), dst, e.dst_port)
             )
             if src not in dst.upstream:
                 dst.upstream.append(src)
@@ -209,9 +215,15 @@ class LockstepScheduler:
                 continue
             t_s = t_ns / NS_PER_S
             for r in routes:
-                rec = r.link.send(t_s)
-                routed.append(Routed(r.edge, t_ns, rec.seq, rec, emit.msg))
-                if rec.fate == "delivered":
+                for rec in decide(r.link, r.faults, t_s):
+                    routed.append(Routed(r.edge, t_ns, rec.seq, rec, emit.msg))
+                    if rec.fate != "delivered":
+                        continue
+                    if rec.state == CORRUPT and r.faults is not None:
+                        bits = r.faults.corrupt_bits(t_ns)
+                        corrupted_delivery(emit.msg, bits, self.seed, r.edge, rec.seq)
+                        self.rejected[r.edge] = self.rejected.get(r.edge, 0) + 1
+                        continue
                     r.dst.inboxes.add(r.dst.next, r.edge, rec.seq, t_ns, rec.t_deliver,
                                       r.dst_port, emit.msg)
         st.done = st.next

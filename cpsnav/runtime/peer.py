@@ -24,10 +24,12 @@ from dataclasses import dataclass
 
 from channel.link import Link
 from cpsnav.errors import Rejected
+from cpsnav.faults import CORRUPT, EdgeFaults, decide
 from cpsnav.graph import Graph
 from cpsnav.messages import Message
 from cpsnav.node import NS_PER_S, Delivery, final_progress
 from cpsnav.runtime import wire
+from cpsnav.runtime.inbound import check_crc, reject_corrupted
 from cpsnav.runtime.lockstep import StepInboxes
 
 
@@ -35,6 +37,7 @@ from cpsnav.runtime.lockstep import StepInboxes
 class _Route:
     edge: int  # index in the config's edge list
     link: Link
+    faults: EdgeFaults | None
 
 
 class PeerSchedule:
@@ -60,11 +63,16 @@ class PeerSchedule:
         # reads its upstream nodes' bulk stream (the recorder's), the others their batches.
         self.stream = "bulk" if node in sinks or not self.downstream else "batch"
         self.publishes_batches = any(d not in sinks for d in self.downstream)
-        links = graph.links()
+        links, faults = graph.links(), graph.edge_faults()
+        self.seed = graph.seed
+        self.in_faults = {e.index: faults[e.name] for e in edges
+                          if e.dst_node == node and e.name in faults}
+        self.rejected: dict[str, int] = {}  # corrupted messages rejected, by edge name
         self.routes: dict[str, list[_Route]] = {}
         for e in edges:
             if e.src_node == node:
-                self.routes.setdefault(e.src_port, []).append(_Route(e.index, links[e.name]))
+                self.routes.setdefault(e.src_port, []).append(
+                    _Route(e.index, links[e.name], faults.get(e.name)))
 
     @property
     def finished(self) -> bool:
@@ -95,9 +103,9 @@ class PeerSchedule:
         for index, item in enumerate(emits):
             t_s = item.t_ns / NS_PER_S
             for r in self.routes.get(item.port, ()):
-                rec = r.link.send(t_s)
-                fates.append(wire.FateItem(r.edge, index, rec.seq, rec.t_send, rec.fate,
-                                           rec.state, rec.t_deliver))
+                for rec in decide(r.link, r.faults, t_s):
+                    fates.append(wire.FateItem(r.edge, index, rec.seq, rec.t_send, rec.fate,
+                                               rec.state, rec.t_deliver))
         return fates
 
     def receive(self, src: str, head: wire.BatchHeader, payloads: list[bytes],
@@ -108,11 +116,29 @@ class PeerSchedule:
         self._check(src, head)
         delivered = [(f, self.inputs[f.edge]) for f in head.fates
                      if f.edge in self.inputs and f.fate == "delivered"]
-        msgs = [read(port, payloads[f.emit], head.emits[f.emit].t_ns) for f, port in delivered]
-        for (f, port), msg in zip(delivered, msgs, strict=True):
+        corrupted, intact = [], []
+        for f, port in delivered:
+            bits = self._corrupt_bits(f, head.emits[f.emit].t_ns)
+            if bits is None:
+                check_crc(payloads[f.emit], head.emits[f.emit].crc)
+                intact.append((f, port))
+            else:
+                corrupted.append((f, bits))
+        msgs = [read(port, payloads[f.emit], head.emits[f.emit].t_ns) for f, port in intact]
+        for f, bits in corrupted:  # what the link flipped: the check rejects it, per edge
+            name = self.edge_names[f.edge]
+            reject_corrupted(payloads[f.emit], head.emits[f.emit].crc, bits, self.seed, name,
+                             f.seq)
+            self.rejected[name] = self.rejected.get(name, 0) + 1
+        for (f, port), msg in zip(intact, msgs, strict=True):
             self._inboxes.add(self.next, self.edge_names[f.edge], f.seq, head.emits[f.emit].t_ns,
                               f.t_deliver, port, msg)
         self.progress[src] = head.progress
+
+    def _corrupt_bits(self, f: wire.FateItem, t_send_ns: int) -> int | None:
+        """The bits a corrupt fault flips in this delivery; None if it is not corrupted."""
+        faults = self.in_faults.get(f.edge)
+        return None if f.state != CORRUPT or faults is None else faults.corrupt_bits(t_send_ns)
 
     def _check(self, src: str, head: wire.BatchHeader) -> None:
         """Rejected unless the batch's progress lies between src's last one and its end,

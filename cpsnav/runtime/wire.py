@@ -37,16 +37,18 @@ BATCH, EMIT, STOP, START, REPORT = range(1, 6)
 
 class Item(NamedTuple):
     """One emit in a batch: port, the time of the step that emitted it, its seq (per (node,
-    port)) and its byte length in the batch payload. (Named tuples: thousands per run are
-    built and re-pointed, several times cheaper than frozen dataclasses.)"""
+    port)), its byte length in the batch payload and the CRC-32 of those bytes (the
+    receiver's check against corruption, cpsnav.runtime.inbound). (Named tuples: thousands
+    per run are built and re-pointed, several times cheaper than frozen dataclasses.)"""
 
     port: str
     t_ns: int
     seq: int
     length: int
+    crc: int
 
 
-_ITEM = struct.Struct("<BqqI")  # port: its position in the batch's port table
+_ITEM = struct.Struct("<BqqII")  # port: its position in the batch's port table
 
 
 def _pack_items(items: list[Item]) -> bytes:
@@ -54,7 +56,8 @@ def _pack_items(items: list[Item]) -> bytes:
     ports = list(dict.fromkeys(i.port for i in items))
     ids = {port: k for k, port in enumerate(ports)}
     table = bytes([len(ports)]) + b"".join(bytes([len(p)]) + p.encode() for p in ports)
-    return table + b"".join(_ITEM.pack(ids[i.port], i.t_ns, i.seq, i.length) for i in items)
+    return table + b"".join(_ITEM.pack(ids[i.port], i.t_ns, i.seq, i.length, i.crc)
+                            for i in items)
 
 
 def _unpack_items(data: bytes, offset: int, n: int) -> tuple[list[Item], int]:
@@ -70,10 +73,10 @@ def _unpack_items(data: bytes, offset: int, n: int) -> tuple[list[Item], int]:
     if len(data) < end:
         raise MessageError(f"envelope of {len(data)} bytes for {n} items at offset {offset}")
     items = []
-    for port, t_ns, seq, length in _ITEM.iter_unpack(data[offset:end]):
+    for port, t_ns, seq, length, crc in _ITEM.iter_unpack(data[offset:end]):
         if port >= len(ports):
             raise MessageError(f"unknown port id {port}")
-        items.append(Item(ports[port], t_ns, seq, length))
+        items.append(Item(ports[port], t_ns, seq, length, crc))
     return items, end
 
 

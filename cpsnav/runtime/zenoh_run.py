@@ -302,6 +302,11 @@ def _lockstep(graph: Graph, recorder, inbox, pubs, agents, line, timing: dict) -
     timing["malformed_dropped"] = inbound.malformed_dropped(
         {**reports, "hub": {"malformed_dropped": watch.drops.counts}})
     timing["node_drops"] = inbound.reported_node_drops(reports)
+    if graph.faults:
+        timing["fault_rejected"] = {edge: n for r in reports.values()
+                                    for edge, n in r.get("fault_rejected", {}).items()}
+        timing["fault_missed_steps"] = {node: n for r in reports.values()
+                                        for node, n in r.get("fault_missed_steps", {}).items()}
     missing = sorted(set(graph.nodes) - set(reports))
     if missing:
         timing["reports_missing"] = missing
