@@ -53,7 +53,7 @@ def scenario(seed: int, duration_s: float = 3.0, **run_fields) -> ScenarioConfig
 
 
 def test_envelopes_round_trip_and_reject_garbage():
-    items = [wire.Item("frame", 33_333_333, 7, 5), wire.Item("pose", 40_000_000, 2, 0)]
+    items = [wire.Item("frame", 33_333_333, 7, 5, 1), wire.Item("pose", 40_000_000, 2, 0, 2)]
     fates = [wire.FateItem(1, 0, 7, 0.033333333, "delivered", "good", 0.05),
              wire.FateItem(4, 1, 2, 0.04, "dropped", "burst-window", None)]
     headers = [

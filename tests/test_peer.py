@@ -11,6 +11,7 @@ from test_lockstep import drive, fake_nodes, lossy_config
 from channel.records import FateRecord
 from cpsnav import messages as m
 from cpsnav.errors import Rejected
+from cpsnav.faults import crc
 from cpsnav.nodes import resolve_graph
 from cpsnav.runtime import wire
 from cpsnav.runtime.agent import BULK_NS, Pending
@@ -73,7 +74,7 @@ def drive_peers(config, pick_seed: int, max_batch: dict | None = None):
                 seq = seqs.get((node, e.port), 0)
                 seqs[(node, e.port)] = seq + 1
                 data = m.encode(e.msg)
-                items.append(wire.Item(e.port, t, seq, len(data)))
+                items.append(wire.Item(e.port, t, seq, len(data), crc(data)))
                 payloads.append(data)
                 sink.on_emit(node, e.port, t, seq, e.msg, data)
         sched = scheds[node]
@@ -129,7 +130,7 @@ def test_misuse_is_an_error():
         sensor.receive("plant", wire.BatchHeader(40_000_000, 0, [], []), [], _read)
     assert [t for t, _ in sensor.runnable()] == [0, 33_333_333]
     pose = m.Pose(0.0, 0.0, 0.0, 0.0)
-    late = wire.BatchHeader(60_000_000, 0, [wire.Item("pose", 0, 0, 1)],
+    late = wire.BatchHeader(60_000_000, 0, [wire.Item("pose", 0, 0, 1, 0)],
                             [wire.FateItem(0, 0, 0, 0.0, "delivered", "ideal", 0.0)])
     with pytest.raises(Rejected, match="time: an emit outside"):  # its step already ran
         sensor.receive("plant", late, [m.encode(pose)], _read)
@@ -147,8 +148,8 @@ def test_the_monitor_reads_bulks_and_only_nodes_with_a_waiting_downstream_publis
 
 def test_a_bulk_is_its_batches_merged_with_fates_pointing_at_the_same_emits():
     bulk = Pending()
-    a = [wire.Item("pose", 0, 0, 2), wire.Item("odom", 0, 0, 1)]
-    b = [wire.Item("pose", 10, 1, 3)]
+    a = [wire.Item("pose", 0, 0, 2, 0), wire.Item("odom", 0, 0, 1, 0)]
+    b = [wire.Item("pose", 10, 1, 3, 0)]
     bulk.add(a, [b"p0", b"o"], [wire.FateItem(0, 1, 0, 0.0, "delivered", "none", 0.0)])
     bulk.add(b, [b"p1!"], [wire.FateItem(0, 0, 1, 1e-8, "dropped", "bad", None)])
     chunks, emits, fates = bulk.take(20)

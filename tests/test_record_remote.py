@@ -118,7 +118,7 @@ def test_bulks_from_the_bus_are_recorded_and_a_bad_one_is_dropped_and_counted(tm
         pose = m.Pose(0.0, 0.1, 0.2, 0.3)
         data = m.encode(pose)
         fate = wire.FateItem(0, 0, 0, 0.0, "delivered", "ideal", 0.0)
-        good = wire.BatchHeader(10_000_000, 0, [wire.Item("pose", 0, 0, len(data))], [fate])
+        good = wire.BatchHeader(10_000_000, 0, [wire.Item("pose", 0, 0, len(data), 0)], [fate])
         pub.put(data, attachment=good.pack())
         remote.flush()
         assert remote.status()["sim_time_s"] == 0.0 and remote.progress_ns == 0
