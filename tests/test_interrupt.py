@@ -1,7 +1,8 @@
-"""Ctrl-C or SIGTERM to a lockstep run over Zenoh stops it in simulated time: every node stops
-at the same step T, the recording ends at T with the content of an uninterrupted run up to T,
-summary.json's sim_time_s is T, the status is aborted naming the signal, and the launcher
-exits within 2 s of the signal."""
+"""Ctrl-C or SIGTERM to a run over Zenoh stops it in simulated time: every node stops at the
+same step T, the recording ends at T (in lockstep with the content of an uninterrupted run up
+to T), summary.json's sim_time_s is T, the status is aborted naming the signal, and the
+launcher exits within 2 s of the signal. In realtime, T is 0.2 s ahead of the run's clock,
+rounded up to 100 ms."""
 
 import json
 import os
@@ -25,10 +26,10 @@ CONFIG = ROOT / "configs" / "paper" / "fig20_burst_loss.yaml"
 TOPICS = ("/plant/truth", "/controller/cmd")
 
 
-def _run(out: Path, duration_s: float) -> subprocess.Popen:
+def _run(out: Path, duration_s: float, *args: str) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "cpsnav.cli", "run", str(CONFIG), "--set",
-         f"run.duration_s={duration_s}", "--out", str(out), "--overwrite"],
+         f"run.duration_s={duration_s}", "--out", str(out), "--overwrite", *args],
         cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE, text=True, process_group=0)
 
@@ -42,20 +43,24 @@ def _upto(messages: dict, t_ns: int) -> dict:
             for topic in TOPICS}
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_interrupt_stops_in_sim_time(tmp_path: Path, sig: signal.Signals) -> None:
-    proc = _run(tmp_path / "cut", 120)
+def _interrupt(proc: subprocess.Popen, sig: signal.Signals, after_s: float) -> float:
+    """Send `sig` after `after_s`; the seconds the launcher took to exit."""
     try:
-        time.sleep(4.0)
+        time.sleep(after_s)
         assert proc.poll() is None, proc.stderr.read()
         sent = time.monotonic()
         proc.send_signal(sig)
         proc.wait(10)
-        took = time.monotonic() - sent
+        return time.monotonic() - sent
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_interrupt_stops_in_sim_time(tmp_path: Path, sig: signal.Signals) -> None:
+    took = _interrupt(_run(tmp_path / "cut", 120), sig, 4.0)
     assert took < 2.0, f"exit took {took:.2f} s"
     summary = json.loads((tmp_path / "cut" / "summary.json").read_text())
     assert summary["status"] == "aborted"
@@ -77,6 +82,19 @@ def test_interrupt_stops_in_sim_time(tmp_path: Path, sig: signal.Signals) -> Non
     ours, theirs = _upto(cut, t_ns), _upto(whole, t_ns)
     assert all(ours[topic] for topic in TOPICS)
     assert ours == theirs
+
+
+def test_an_interrupt_in_realtime_stops_every_agent_at_one_step(tmp_path: Path) -> None:
+    took = _interrupt(_run(tmp_path / "rt", 60, "--mode", "realtime"), signal.SIGINT, 4.0)
+    assert took < 2.0, f"exit took {took:.2f} s"
+    summary = json.loads((tmp_path / "rt" / "summary.json").read_text())
+    assert summary["status"] == "aborted" and "SIGINT" in summary["error"]
+    stop_ns = round(summary["stop_time_s"] * 1e9)
+    assert stop_ns % 100_000_000 == 0 and 0 < stop_ns < 10e9
+    cut = read_run(tmp_path / "rt" / "run.mcap").messages
+    assert summary["sim_time_s"] == summary["stop_time_s"] == _end_ns(cut) / 1e9
+    for topic in ("/plant/truth", "/controller/cmd", "/sensor/frame"):  # 100, 10, 30 Hz
+        assert max(ns for ns, _ in cut[topic]) == stop_ns, topic  # each ran its step at T
 
 
 def test_a_stop_control_carries_a_checked_stop_time() -> None:

@@ -337,7 +337,14 @@ class Agent:
                     continue
                 latency.setdefault(port, []).append(arrival - head.wall_ns)
             elif isinstance(head, wire.StopHeader):
-                break
+                try:
+                    stop_ns = inbound.stop_time(head, end_ns)
+                except Rejected as e:
+                    self._drop(key, e)
+                    continue
+                if stop_ns is None:
+                    break
+                end_ns = min(end_ns, stop_ns)  # an interrupt: no step after stop_ns
             else:
                 self._drop(key, Rejected("type", f"{type(head).__name__} after the start"))
         report = {"node": self.name, "steps": k, "latency_ns": latency, "lateness_ns": lateness,

@@ -93,7 +93,7 @@ class AgentProcesses:
                 raise AgentFailure(
                     f"agent(s) {', '.join(missing)} did not come up within {timeout_s:g} s "
                     f"(no liveliness token {wire.alive_key(self.prefix, missing[0])}); "
-                    f"logs in {self.log_dir}"
+                    f"see {self.log_dir.name}/{missing[0]}.log in the run's folder"
                 )
             self.watch.wait(0.05, count=len(self.names))
 

@@ -6,7 +6,10 @@ Link with a channel.shim.Shim (`graph_relay`): t_send is the emit's step time
 (so seeded loss patterns and scripted windows fall on the same messages as in lockstep), and
 a delivered message is published on `<prefix>/in/<dst>/<port>` at t0 + t_deliver, or at once
 when that has passed. The recorder gets every emit (from the hub's `<prefix>/out/**`
-subscriber) and every fate, on this thread. At the end each agent reports what it measured:
+subscriber) and every fate, on this thread. An interrupt (Ctrl-C, SIGTERM) stops every agent
+at one step time T, STOP_MARGIN_S ahead of the run's clock rounded up to 100 ms: the agents
+get T at once, run their steps up to T, and the recording ends at T. At the end each agent
+reports what it measured:
 the latency of every delivery (publication by the sender to arrival at the receiver, the
 channel's delay included) and the wall times of its steps; the summary gets per-link latency
 p50/p99 and each node's step timing (period jitter included).
@@ -20,16 +23,18 @@ import zenoh
 
 from channel.config import ChannelConfig, LinkConfig, ShimConfig
 from channel.shim import Shim
-from cpsnav.errors import MessageError
+from cpsnav.errors import Interrupted, MessageError
 from cpsnav.graph import Graph
 from cpsnav.messages import decode
 from cpsnav.node import NS_PER_S
-from cpsnav.runtime import inbound, wire
+from cpsnav.runtime import inbound, signals, wire
 from cpsnav.runtime.inbound import CLOCK_SLACK_NS
 from cpsnav.runtime.stats import summarize_ns
 
 START_MARGIN_S = 0.3  # every agent has `start` before step 0
 GRACE_S = 0.2  # after the last step: in-flight messages land
+STOP_MARGIN_S = 0.2  # an interrupt's stop time lies this far ahead of the run's clock...
+STOP_GRID_NS = 100_000_000  # ... rounded up to a multiple of this (every rate's common step)
 REPORT_TIMEOUT_S = 3.0
 _POLL_S = 0.05
 
@@ -39,6 +44,12 @@ def _check_step(head: wire.EmitHeader, now_s: float, end_ns: int) -> None:
     clock (`now_s`): a future-stamped emit would stall its link."""
     if not 0 <= head.t_ns <= min(end_ns, round(now_s * NS_PER_S) + CLOCK_SLACK_NS):
         raise MessageError(f"an emit of step {head.t_ns} ns at {now_s:.3f} s")
+
+
+def stop_time(clock_ns: int, end_ns: int) -> int:
+    """The step time at which an interrupt at `clock_ns` (since t0) stops the run."""
+    ahead = clock_ns + round(STOP_MARGIN_S * NS_PER_S)
+    return min(end_ns, -(-ahead // STOP_GRID_NS) * STOP_GRID_NS)
 
 
 def graph_relay(graph: Graph, session: zenoh.Session, prefix: str, t0_ns: int,
@@ -76,16 +87,29 @@ def run_realtime(graph: Graph, session: zenoh.Session, prefix: str, recorder,
     relay.start()
     recording = _Recording(recorder, fates, t0, graph.end_ns)
     completed = False
-    try:
-        pubs.start_all(t0)
-        line.start = t0 / NS_PER_S
-        deadline = t0 + round((end_s + GRACE_S) * NS_PER_S)
-        while time.monotonic_ns() < deadline:
+
+    def follow(until_ns: int) -> None:
+        while time.monotonic_ns() < until_ns:
             recording.take(inbox.get(_POLL_S))
             recording.fates()
             agents.check()
             recorder.check()
             line.update()
+
+    try:
+        pubs.start_all(t0)
+        line.start = t0 / NS_PER_S
+        try:
+            follow(t0 + round((end_s + GRACE_S) * NS_PER_S))
+        except Interrupted:
+            signals.hold()  # a second signal must not break the stop
+            stop_ns = stop_time(time.monotonic_ns() - t0, graph.end_ns)
+            recording.stop_ns = stop_ns
+            for node in graph.nodes:
+                pubs.put(node, "stop", b"", wire.StopHeader(stop_ns).pack())
+            timing["stop_time_s"] = stop_ns / NS_PER_S
+            follow(t0 + stop_ns + round(GRACE_S * NS_PER_S))
+            raise
         completed = True
     finally:
         line.stop()
@@ -94,6 +118,8 @@ def run_realtime(graph: Graph, session: zenoh.Session, prefix: str, recorder,
         # an aborted run reached the last emit it recorded, not the wall clock's time
         reached = end_s if completed else max(recording.last_t_ns, 0) / NS_PER_S
         timing["sim_time_s"] = min(end_s, timing["wall_time_s"], reached)
+        if "stop_time_s" in timing:
+            timing["emits_after_stop"] = recording.after_stop
     agents.running = False  # stopping: tokens go away now
     pubs.stop_all()
     wait_until = time.monotonic() + REPORT_TIMEOUT_S
@@ -119,6 +145,8 @@ class _Recording:
         self.reports: dict[str, dict] = {}
         self.malformed = 0
         self.last_t_ns = -1  # of the emits recorded
+        self.stop_ns = end_ns  # an interrupt's stop time: later emits are not recorded
+        self.after_stop = 0
 
     def take(self, item) -> None:
         if item is None:
@@ -129,6 +157,9 @@ class _Recording:
             head = wire.unpack(att)
             if isinstance(head, wire.EmitHeader):
                 _check_step(head, (arrival - self.t0_ns) / NS_PER_S, self.end_ns)
+                if head.t_ns > self.stop_ns:
+                    self.after_stop += 1
+                    return
                 msg = decode(payload)
                 self.recorder.on_emit(node, leaf, head.t_ns, head.seq, msg, payload)
                 self.last_t_ns = max(self.last_t_ns, head.t_ns)
