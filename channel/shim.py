@@ -1,6 +1,7 @@
 """The channel shim: a Zenoh node that relays each link's messages through its `Link`.
 
-`python -m channel.shim --config FILE [--seed N] [--records FILE] [--log-level LEVEL]`
+`python -m channel.shim --config FILE [--seed N] [--records FILE] [--auth FILE]
+[--log-level LEVEL]`
 
 For every configured link the shim subscribes to `source` and republishes each payload
 unchanged (with its encoding, attachment and timestamp) on `destination`, at the delivery
@@ -20,7 +21,9 @@ publisher is. Every FateRecord goes to the `on_fate(link, record)` callback when
 given, and with `publish_fates` out as JSON on `<prefix>/fates/<link>`. A message that
 cannot be handled (e.g. a DELETE sample) is counted and dropped, never fatal. SIGINT and
 SIGTERM close the session cleanly; the exit prints one JSON line with per-link counters;
-pending deliveries are abandoned (and counted).
+pending deliveries are abandoned (and counted). With `--auth FILE` (default: the file named
+by CPSNAV_ZENOH_AUTH) the shim's session presents and demands those Zenoh usrpwd credentials
+(cpsnav.zenoh_session.run_credentials), so it links only with the sessions that have them.
 """
 
 import argparse
@@ -34,6 +37,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import zenoh
 
@@ -42,7 +46,7 @@ from channel.link import Link
 from channel.records import FateRecord, LinkCounters
 from cpsnav.atomic import write_bytes_atomic
 from cpsnav.errors import ConfigError, MessageError
-from cpsnav.zenoh_session import open_session
+from cpsnav.zenoh_session import env_credentials, open_session
 
 log = logging.getLogger("channel.shim")
 _WARN_EVERY_S = 1.0
@@ -213,6 +217,8 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--config", required=True, help="shim config (YAML or JSON)")
     p.add_argument("--seed", type=int, help="override the config's seed")
     p.add_argument("--records", help="write every FateRecord here (JSON lines) at exit")
+    p.add_argument("--auth", help="Zenoh usrpwd credentials file (one line user:password, "
+                   "mode 0600) the session presents and demands (default: $CPSNAV_ZENOH_AUTH)")
     p.add_argument("--log-level", default="INFO", help="logging level (DEBUG logs every fate)")
     return p.parse_args(argv)
 
@@ -234,7 +240,11 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    with open_session(config.zenoh.listen, config.zenoh.connect) as session:
+    auth = Path(args.auth) if args.auth else env_credentials()
+    if auth is not None and not auth.is_file():
+        print(f"channel.shim: --auth {auth}: no such file", file=sys.stderr)
+        return 2
+    with open_session(config.zenoh.listen, config.zenoh.connect, auth) as session:
         shim = Shim(config, session, keep_records=args.records is not None)
         try:
             shim.start()

@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 import uuid
 from pathlib import Path
 
@@ -17,7 +18,13 @@ import yaml
 from channel.config import load_shim_config
 from channel.link import Link
 from channel.records import FateRecord
-from cpsnav.zenoh_session import endpoint, free_port
+from cpsnav.zenoh_session import (
+    endpoint,
+    free_port,
+    open_session,
+    run_credentials,
+    wait_for_liveliness,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 PEER = ROOT / "tests" / "zenoh_peer.py"
@@ -154,3 +161,44 @@ def test_bad_seed_override_exits_2(tmp_path):
     proc = _run_shim("--config", str(cfg), "--seed", "-1")
     assert proc.returncode == 2
     assert f"{cfg}: seed: Input should be greater than or equal to 0" in proc.stderr
+
+
+def test_with_auth_the_shim_relays_for_sessions_with_the_credentials_only(tmp_path):
+    prefix, port = f"test/shim{uuid.uuid4().hex[:8]}", free_port()
+    cfg_path = tmp_path / "shim.yaml"
+    cfg_path.write_text(yaml.safe_dump({"prefix": prefix, "zenoh": {"listen": [endpoint(port)]},
+                                        "links": [{"name": "data", "source": f"{prefix}/in",
+                                                   "destination": f"{prefix}/out"}]}))
+    with run_credentials() as auth:
+        shim = _spawn(["-m", "channel.shim", "--config", str(cfg_path), "--auth", str(auth)])
+        try:
+            with (open_session(connect=[endpoint(port)], auth=auth) as ours,
+                  open_session(connect=[endpoint(port)]) as theirs):
+                assert wait_for_liveliness(ours, f"{prefix}/ready/shim", 30)
+                heard: dict[str, list[bytes]] = {"ours": [], "theirs": []}
+                subs = [s.declare_subscriber(f"{prefix}/out", lambda x, k=k: heard[k].append(
+                    x.payload.to_bytes())) for k, s in (("ours", ours), ("theirs", theirs))]
+                time.sleep(0.5)  # the subscribers are declared to the shim
+                for i in range(20):
+                    ours.put(f"{prefix}/in", b"ours %d" % i)
+                    theirs.put(f"{prefix}/in", b"theirs %d" % i)
+                deadline = time.monotonic() + 10
+                while len(heard["ours"]) < 20 and time.monotonic() < deadline:
+                    time.sleep(0.05)
+                time.sleep(0.3)
+                for sub in subs:
+                    sub.undeclare()
+            shim.send_signal(signal.SIGTERM)
+            out, err = shim.communicate(timeout=10)
+            assert shim.returncode == 0, err
+        finally:
+            _stop(shim)
+    assert heard["ours"] == [b"ours %d" % i for i in range(20)]  # nothing of the outsider's
+    assert heard["theirs"] == []
+    assert json.loads(out.strip().splitlines()[-1])["links"]["data"]["sent"] == 20
+
+
+def test_a_missing_credentials_file_exits_2(tmp_path):
+    cfg = _write_config(tmp_path, "test/shim", free_port())
+    result = _run_shim("--config", str(cfg), "--auth", str(tmp_path / "none"))
+    assert result.returncode == 2 and "no such file" in result.stderr
