@@ -255,6 +255,10 @@ class TimedGilbertElliott(TwoForms):
         good = math.inf if loss_rate == 0.0 else burst * (1.0 - loss_rate) / loss_rate
         return {"mean_good_s": good, "mean_bad_s": burst}
 
+    def switches(self, duration_s: float) -> float:
+        """The expected number of state switches in `duration_s` (what a run must draw)."""
+        return 2.0 * duration_s / (self.mean_good_s + self.mean_bad_s)
+
     @model_validator(mode="after")
     def _finite_given_means(self) -> "TimedGilbertElliott":
         if self.loss_rate is None and math.isinf(self.mean_good_s):

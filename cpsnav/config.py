@@ -9,7 +9,7 @@ import os
 import re
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from channel.config import ChannelConfig, check_link_name
 from cpsnav.configbase import Strict, read_mapping, validate
@@ -366,6 +366,7 @@ class RecordingConfig(Strict):
     flush_s: PositiveFloat = 1.0
 
 
+MAX_SWITCHES = 2e6  # a timed Gilbert-Elliott chain's state switches in one run (16 MB)
 SAFE_NAME = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,99}$")  # no '/', not hidden, not '..'
 
 
@@ -392,10 +393,32 @@ class ScenarioConfig(Strict):
                              "letters, digits, '_', '.', '-', not starting with '.'")
         return v
 
-    @model_validator(mode="after")
-    def _faults_name_the_graph(self) -> "ScenarioConfig":
-        nodes, edges = self.graph.nodes, {e.label for e in self.graph.edges}
-        for i, f in enumerate(self.faults):
+    @field_validator("run")
+    @classmethod
+    def _bounded_switching(cls, run: RunConfig, info: ValidationInfo) -> RunConfig:
+        """A timed Gilbert-Elliott chain switching more than MAX_SWITCHES times in the run
+        would draw (and keep) that many sojourns: refused."""
+        graph = info.data.get("graph")
+        for i, edge in enumerate(graph.edges if graph else ()):
+            for j, spec in enumerate(edge.channel.loss if edge.channel else ()):
+                if spec.kind == "timed_gilbert_elliott" and (
+                        spec.switches(run.duration_s) > MAX_SWITCHES):
+                    raise ValueError(
+                        f"graph.edges[{i}].channel.loss[{j}]: mean_good_s + mean_bad_s = "
+                        f"{spec.mean_good_s + spec.mean_bad_s:g} s gives "
+                        f"{spec.switches(run.duration_s):.3g} state switches in "
+                        f"{run.duration_s:g} s, more than {MAX_SWITCHES:.0e}; a chain that "
+                        f"fast is a bernoulli loss at the link's rate")
+        return run
+
+    @field_validator("faults")
+    @classmethod
+    def _faults_name_the_graph(cls, faults: list, info: ValidationInfo) -> list:
+        graph, run = info.data.get("graph"), info.data.get("run")
+        if graph is None or run is None:
+            return faults  # their own errors are reported
+        nodes, edges = graph.nodes, {e.label for e in graph.edges}
+        for i, f in enumerate(faults):
             where = f"faults[{i}] ({f.kind})"
             if f.kind in NODE_FAULTS:
                 if f.node not in nodes:
@@ -405,13 +428,13 @@ class ScenarioConfig(Strict):
                                      f"its world, which cannot crash or stall")
             elif f.edge not in edges:
                 raise ValueError(f"{where}: no edge {f.edge!r}; edges: {', '.join(edges)}")
-            if f.at_s >= self.run.duration_s:
+            if f.at_s >= run.duration_s:
                 raise ValueError(f"{where}: at_s {f.at_s} is not within the run (duration_s "
-                                 f"{self.run.duration_s})")
-        if self.faults and self.run.mode == "realtime" and self.run.transport == "zenoh":
+                                 f"{run.duration_s})")
+        if faults and run.mode == "realtime" and run.transport == "zenoh":
             raise ValueError("faults are simulated-time events: they need run.mode lockstep "
                              "over Zenoh (realtime runs them only with run.transport inproc)")
-        return self
+        return faults
 
 
 # --- loading -----------------------------------------------------------------------------

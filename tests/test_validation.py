@@ -55,6 +55,16 @@ def test_infinity_with_a_meaning_is_kept(capsys):
     assert check(capsys, loss)[0] == 0
 
 
+def test_a_timed_chain_switching_too_often_for_the_run_is_refused_at_once(capsys):
+    fast = f"{CMD}.channel.loss=[{{kind: timed_gilbert_elliott, loss_rate: 0.1, " \
+           "mean_burst_s: 1e-7}]"
+    start = time.monotonic()
+    code, err = check(capsys, fast)
+    assert code == 2 and "6e+07 state switches" in err and time.monotonic() - start < 5
+    slow = fast.replace("1e-7", "1e-4")  # 6e4 switches in 30 s: fine
+    assert check(capsys, slow)[0] == 0
+
+
 def test_a_missing_trace_file_is_refused_at_load(capsys, tmp_path):
     code, err = check(capsys, f"{CMD}.channel.loss=[{{kind: trace, path: {tmp_path}/no.txt}}]")
     assert code == 2
