@@ -23,8 +23,9 @@ CMD = "controller.cmd->plant.cmd"
 # Issue 9's change of layout changed none. Issue 10 changed all: Truth carries the held
 # command's stamp, Reference the controller's errors and command, the monitor emits every
 # plant step and a LossHold per loss hold; and the fuzzy speed's input (guidance.speed_input)
-# changed the courses of fig18-21 and two_obstacles.
+# changed the courses of fig18-21 and two_obstacles. Issue 13 added faults/controller_restart.
 PINNED = {
+    "controller_restart": "f70fa2046aea5e97de2272d3843a4bf124d67cb4ddd4076ea4cdaedd3e124ab5",
     "fig18_no_loss": "2068cd07226f1610c5506ed1acb26c7eed3ff705aa90c38dbe2c1aeadfec5959",
     "fig19_random_loss": "c4c9319eeb7f32c50459fa0b1a866455e0748611879814a1e708cf05bd7067b1",
     "fig20_burst_loss": "7dfc7b8656d918b756d9ba376883d7b1a560bc424db82da89de16b96028822f9",
