@@ -22,11 +22,23 @@ def out_folder(path: str, flag: str = "--out") -> Path:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from cpsnav.cli import channel, config, demo, diff, paper, report, run, sweep, verify
+    from cpsnav.cli import (
+        certs,
+        channel,
+        config,
+        demo,
+        deploy,
+        diff,
+        paper,
+        report,
+        run,
+        sweep,
+        verify,
+    )
 
     parser = argparse.ArgumentParser(prog="cpsnav", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    for group in (run, verify, diff, sweep, config, report, demo, paper, channel):
+    for group in (run, verify, diff, sweep, config, report, demo, paper, channel, certs, deploy):
         group.register(sub)
     return parser
 

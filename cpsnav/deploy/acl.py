@@ -1,0 +1,95 @@
+"""A Zenoh access-control policy derived from the graph: default deny, one subject per
+certificate common name (cpsnav.deploy.certs), each allowed exactly its part of the bus's
+key layout (cpsnav.runtime.wire) under the run prefix `prefix` (`cpsnav/*`: any run).
+
+Enforced by the router, on every link to it (agents are its clients), in both directions:
+`ingress` is what a subject may send to the router, `egress` what the router may deliver
+to it. Node N, fed by the nodes U (the sources of its in-edges):
+- sends (put, delete) only on its own keys: `out/N/<each output port>`, `out/N/batch`,
+  `out/N/bulk`, `out/N/report`, `probe/N/batch|bulk`;
+- subscribes to and receives only its inputs: its inbox `in/N/**` (the launcher's start and
+  stop, realtime deliveries) and `out/U/batch|bulk`, `probe/U/batch|bulk` of its upstream
+  nodes; it is told of the subscribers of its own keys (so its publishers send);
+- liveliness: declares only its own token `alive/N`, watches and queries `alive/*`.
+The launcher (`launcher`: the hub and, in its own process, the recorder, which subscribes
+to everything the run's nodes send) sends only on the inboxes `in/*/**`, subscribes to and
+receives `out/**`, declares the tokens `alive/hub` and `alive/recorder` and watches `alive/*`.
+Anything else (another node's key, a queryable, any key outside the run) is denied.
+"""
+
+import re
+
+from cpsnav.errors import ConfigError
+from cpsnav.graph import Graph
+from cpsnav.runtime import wire
+
+LAUNCHER = "launcher"
+ROUTER = "router"
+ANY_RUN = "cpsnav/*"
+_PREFIX = re.compile(r"^cpsnav/(\*|[A-Za-z0-9_-]+)$")
+_PUT = ["put", "delete"]
+_WATCH = ["declare_liveliness_subscriber", "liveliness_query"]
+
+
+def _rule(rule_id: str, flow: str, messages: list[str], keys: list[str]) -> dict:
+    return {"id": rule_id, "messages": messages, "flows": [flow], "permission": "allow",
+            "key_exprs": sorted(set(keys))}
+
+
+def _node_rules(graph: Graph, name: str, prefix: str) -> list[dict]:
+    ups = sorted({e.src_node for e in graph.edges if e.dst_node == name})
+    own = ([wire.out_key(prefix, name, leaf) for leaf in
+            (*graph.nodes[name].spec.outputs, "batch", "bulk", "report")]
+           + [wire.probe_key(prefix, name, s) for s in ("batch", "bulk")])
+    inputs = [wire.in_key(prefix, name, "**"),
+              *(k(prefix, u, s) for u in ups for s in ("batch", "bulk")
+                for k in (wire.out_key, wire.probe_key))]
+    return [_rule(f"{name}/send", "ingress", _PUT, own),
+            _rule(f"{name}/subscribe", "ingress", ["declare_subscriber"], inputs),
+            _rule(f"{name}/receive", "egress", _PUT, inputs),
+            _rule(f"{name}/subscribers", "egress", ["declare_subscriber"], own),
+            _rule(f"{name}/token", "ingress", ["liveliness_token"],
+                  [wire.alive_key(prefix, name)])]
+
+
+def _launcher_rules(prefix: str) -> list[dict]:
+    inboxes, outs = [f"{prefix}/in/**"], [f"{prefix}/out/**"]
+    return [_rule(f"{LAUNCHER}/send", "ingress", _PUT, inboxes),
+            _rule(f"{LAUNCHER}/subscribe", "ingress", ["declare_subscriber"], outs),
+            _rule(f"{LAUNCHER}/receive", "egress", _PUT, outs),
+            _rule(f"{LAUNCHER}/subscribers", "egress", ["declare_subscriber"], inboxes),
+            _rule(f"{LAUNCHER}/token", "ingress", ["liveliness_token"],
+                  [wire.alive_key(prefix, "hub"), wire.alive_key(prefix, "recorder")])]
+
+
+def _liveliness_rules(prefix: str) -> list[dict]:
+    """Every subject watches the run's tokens: declares and queries, is told of them."""
+    tokens = [wire.alive_key(prefix, "*")]
+    return [_rule("run/watch", "ingress", _WATCH, tokens),
+            _rule("run/tokens", "egress", ["liveliness_token", "reply"], tokens)]
+
+
+def acl_policy(graph: Graph, prefix: str = ANY_RUN) -> dict:
+    """The `access_control` object (Zenoh 1.x): enabled, default deny, a subject and a policy
+    per node and the launcher, matched by certificate common name. ConfigError for a bad
+    prefix or a node named like the launcher or the router (their certificates' names)."""
+    if not _PREFIX.match(prefix):
+        raise ConfigError(f"--prefix {prefix!r}: expected cpsnav/<run id> or {ANY_RUN}")
+    if taken := sorted({LAUNCHER, ROUTER} & set(graph.nodes)):
+        raise ConfigError(f"node name {taken[0]!r} is the name of a deployment certificate "
+                          f"({LAUNCHER}, {ROUTER}): rename the node")
+    names = [*graph.nodes, LAUNCHER]
+    rules = _liveliness_rules(prefix) + _launcher_rules(prefix)
+    for name in graph.nodes:
+        rules += _node_rules(graph, name, prefix)
+    return {
+        "enabled": True,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": [{"id": n, "cert_common_names": [n]} for n in names],
+        "policies": [{"id": n, "subjects": [n],
+                      "rules": ["run/watch", "run/tokens",
+                                *(r["id"] for r in rules
+                                  if r["id"].startswith(f"{n}/"))]}
+                     for n in names],
+    }
