@@ -166,7 +166,8 @@ def test_the_policy_gives_each_node_its_own_keys_and_its_inputs():
     assert _allowed(policy, "launcher", "egress", "put") == {f"{p}/out/**"}
     assert _allowed(policy, "launcher", "ingress", "liveliness_token") == {
         f"{p}/alive/hub", f"{p}/alive/recorder"}
-    for name in [*NODES, "launcher"]:  # no queryables, no queries anywhere
+    for name in [*NODES, "launcher"]:  # told of every subscription; no queryables, no queries
+        assert _allowed(policy, name, "egress", "declare_subscriber") == {f"{p}/**"}
         for message in ("query", "declare_queryable"):
             assert not _allowed(policy, name, "ingress", message)
 

@@ -9,8 +9,9 @@ to it. Node N, fed by the nodes U (the sources of its in-edges):
   `out/N/bulk`, `out/N/report`, `probe/N/batch|bulk`;
 - subscribes to and receives only its inputs: its inbox `in/N/**` (the launcher's start and
   stop, realtime deliveries) and `out/U/batch|bulk`, `probe/U/batch|bulk` of its upstream
-  nodes; it is told of the subscribers of its own keys (so its publishers send);
-- liveliness: declares only its own token `alive/N`, watches and queries `alive/*`.
+  nodes;
+- liveliness: declares only its own token `alive/N`, watches and queries `alive/*`;
+- is told of every subscription in the run (its publishers must know the recorder's).
 The launcher (`launcher`: the hub and, in its own process, the recorder, which subscribes
 to everything the run's nodes send) sends only on the inboxes `in/*/**`, subscribes to and
 receives `out/**`, declares the tokens `alive/hub` and `alive/recorder` and watches `alive/*`.
@@ -47,7 +48,6 @@ def _node_rules(graph: Graph, name: str, prefix: str) -> list[dict]:
     return [_rule(f"{name}/send", "ingress", _PUT, own),
             _rule(f"{name}/subscribe", "ingress", ["declare_subscriber"], inputs),
             _rule(f"{name}/receive", "egress", _PUT, inputs),
-            _rule(f"{name}/subscribers", "egress", ["declare_subscriber"], own),
             _rule(f"{name}/token", "ingress", ["liveliness_token"],
                   [wire.alive_key(prefix, name)])]
 
@@ -57,16 +57,20 @@ def _launcher_rules(prefix: str) -> list[dict]:
     return [_rule(f"{LAUNCHER}/send", "ingress", _PUT, inboxes),
             _rule(f"{LAUNCHER}/subscribe", "ingress", ["declare_subscriber"], outs),
             _rule(f"{LAUNCHER}/receive", "egress", _PUT, outs),
-            _rule(f"{LAUNCHER}/subscribers", "egress", ["declare_subscriber"], inboxes),
             _rule(f"{LAUNCHER}/token", "ingress", ["liveliness_token"],
                   [wire.alive_key(prefix, "hub"), wire.alive_key(prefix, "recorder")])]
 
 
-def _liveliness_rules(prefix: str) -> list[dict]:
-    """Every subject watches the run's tokens: declares and queries, is told of them."""
+def _common_rules(prefix: str) -> list[dict]:
+    """Every subject watches the run's tokens (declares and queries, is told of them) and is
+    told of every subscription in the run: a declaration is let through only if a rule's key
+    includes its key (the recorder's `out/*/bulk` is in no node's own keys), and a publisher
+    sends only to the subscriptions it knows of. Who listens is no secret; data is still
+    filtered per key."""
     tokens = [wire.alive_key(prefix, "*")]
     return [_rule("run/watch", "ingress", _WATCH, tokens),
-            _rule("run/tokens", "egress", ["liveliness_token", "reply"], tokens)]
+            _rule("run/tokens", "egress", ["liveliness_token", "reply"], tokens),
+            _rule("run/subscribers", "egress", ["declare_subscriber"], [f"{prefix}/**"])]
 
 
 def acl_policy(graph: Graph, prefix: str = ANY_RUN) -> dict:
@@ -79,7 +83,7 @@ def acl_policy(graph: Graph, prefix: str = ANY_RUN) -> dict:
         raise ConfigError(f"node name {taken[0]!r} is the name of a deployment certificate "
                           f"({LAUNCHER}, {ROUTER}): rename the node")
     names = [*graph.nodes, LAUNCHER]
-    rules = _liveliness_rules(prefix) + _launcher_rules(prefix)
+    rules = _common_rules(prefix) + _launcher_rules(prefix)
     for name in graph.nodes:
         rules += _node_rules(graph, name, prefix)
     return {
@@ -88,7 +92,7 @@ def acl_policy(graph: Graph, prefix: str = ANY_RUN) -> dict:
         "rules": rules,
         "subjects": [{"id": n, "cert_common_names": [n]} for n in names],
         "policies": [{"id": n, "subjects": [n],
-                      "rules": ["run/watch", "run/tokens",
+                      "rules": ["run/watch", "run/tokens", "run/subscribers",
                                 *(r["id"] for r in rules
                                   if r["id"].startswith(f"{n}/"))]}
                      for n in names],
