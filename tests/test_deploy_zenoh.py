@@ -182,7 +182,7 @@ def test_the_access_control_lets_a_node_speak_only_on_its_own_keys(certs):
         at_guidance = _subscribe(stack, s["guidance"], wire.out_key(PREFIX, "sensor", "batch"))
         at_plant = _subscribe(stack, s["plant"], wire.out_key(PREFIX, "controller", "batch"))
         at_sensor = _subscribe(stack, s["sensor"], wire.in_key(PREFIX, "sensor", "**"))
-        recorder = _subscribe(stack, s["launcher"], f"{PREFIX}/out/**")
+        recorder = _subscribe(stack, s["launcher"], wire.out_key(PREFIX, "*", "bulk"))
         spy = _subscribe(stack, s["sensor"], f"{PREFIX}/**")  # beyond its inputs: refused
         for name, token in (("sensor", "sensor"), ("guidance", "guidance"), ("launcher", "hub"),
                             ("sensor", "controller")):  # the last one forged
@@ -195,20 +195,27 @@ def test_the_access_control_lets_a_node_speak_only_on_its_own_keys(certs):
 
         forged = [("sensor", wire.out_key(PREFIX, "controller", "batch"), b"forged cmd"),
                   ("guidance", wire.in_key(PREFIX, "sensor", "stop"), b"forged stop"),
-                  ("sensor", f"{PREFIX}/elsewhere", b"forged elsewhere")]
+                  ("sensor", f"{PREFIX}/elsewhere", b"forged elsewhere"),
+                  ("sensor", wire.out_key(PREFIX, "plant", "bulk"), b"forged bulk")]
         honest = [("sensor", wire.out_key(PREFIX, "sensor", "batch"), b"frame"),
+                  ("sensor", wire.out_key(PREFIX, "sensor", "bulk"), b"bulk"),
                   ("controller", wire.out_key(PREFIX, "controller", "batch"), b"cmd"),
                   ("launcher", wire.in_key(PREFIX, "sensor", "stop"), b"stop")]
-        for name, key, payload in forged + honest:
-            s[name].put(key, payload)
+        publishers = [s[name].declare_publisher(key) for name, key, _ in forged + honest]
+        for publisher in publishers:  # the agents' way: a publisher sends where it knows of
+            stack.callback(publisher.undeclare)  # a subscriber
+        time.sleep(0.3)
+        for publisher, (_, _, payload) in zip(publishers, forged + honest, strict=True):
+            publisher.put(payload)
         assert at_guidance.wait_for(b"frame") and at_plant.wait_for(b"cmd")
-        assert at_sensor.wait_for(b"stop") and recorder.wait_for(b"cmd")
+        # the recorder's wildcard: the sensor's client sends its bulk, which no one else reads
+        assert at_sensor.wait_for(b"stop") and recorder.wait_for(b"bulk")
         time.sleep(SETTLE_S)
         assert at_plant.payloads == [b"cmd"]
         assert at_sensor.payloads == [b"stop"]
-        assert sorted(recorder.payloads) == [b"cmd", b"frame"]
+        assert recorder.payloads == [b"bulk"]
         assert at_guidance.payloads == [b"frame"]
         # the sensor's own wide subscription hears only its own puts (local) and its inbox
-        assert sorted(spy.payloads) == sorted([b"forged cmd", b"forged elsewhere", b"frame",
-                                               b"stop"])
+        assert sorted(spy.payloads) == sorted([b"forged cmd", b"forged elsewhere", b"forged bulk",
+                                               b"frame", b"bulk", b"stop"])
         assert watch.alive == {wire.alive_key(PREFIX, n) for n in ("sensor", "guidance", "hub")}
