@@ -8,6 +8,7 @@ import stat
 from pathlib import Path
 
 import pytest
+import zenoh
 from cryptography import x509
 from cryptography.x509.oid import NameOID
 
@@ -178,6 +179,9 @@ def test_deploy_acl_writes_a_zenoh_config_file(tmp_path, capsys):
     policy = load_policy(out)
     assert policy == acl_policy(resolve_graph(cpsnav.load_scenario(FIG20)))
     assert "cpsnav/*/out/sensor/frame" in json.dumps(policy)
+    loaded = json.loads(zenoh.Config.from_file(str(out)).get_json("access_control"))
+    assert [r["id"] for r in loaded["rules"]] == [r["id"] for r in policy["rules"]]
+    assert loaded["default_permission"] == "deny"
     assert main(["deploy", "acl", str(FIG20), "--prefix", "other/x"]) == 2
     assert "--prefix 'other/x'" in capsys.readouterr().err
 
