@@ -14,10 +14,9 @@ import datetime
 import ipaddress
 import os
 import re
-import tempfile
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 from cryptography import x509
 from cryptography.hazmat.primitives import hashes, serialization
@@ -31,8 +30,7 @@ CA = "ca"
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,62}$")  # a file name and a DNS label
 
 
-@dataclass(frozen=True)
-class CertPaths:
+class CertPaths(NamedTuple):
     """The certificate and private key files of one name in a certificate folder."""
 
     cert: Path
@@ -65,18 +63,9 @@ def _san(text: str) -> x509.GeneralName:
 
 def _write_key(path: Path, key: ec.EllipticCurvePrivateKey) -> None:
     """The key as unencrypted PKCS #8 PEM, mode 0600 from the start, written atomically."""
-    pem = key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
-                            serialization.NoEncryption())
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")  # 0600
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(pem)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_bytes_atomic(path, key.private_bytes(serialization.Encoding.PEM,
+                                               serialization.PrivateFormat.PKCS8,
+                                               serialization.NoEncryption()), mode=0o600)
 
 
 def _subject(name: str) -> x509.Name:
@@ -156,11 +145,11 @@ def make_certs(folder: str | os.PathLike, names: Iterable[str],
     sans = {n: list(s) for n, s in (sans or {}).items()}
     if unknown := sorted(set(sans) - set(names)):
         raise ConfigError(f"subject alternative names for {unknown}, which get no certificate")
-    for values in sans.values():
-        [_san(s) for s in values]
+    for text in (s for values in sans.values() for s in values):
+        _san(text)
     if not 1 <= days <= 3650:
         raise ConfigError(f"--days {days}: expected 1 to 3650")
-    existing = [p for n in names for p in cert_paths(folder, n).__dict__.values() if p.exists()]
+    existing = [p for n in names for p in cert_paths(folder, n) if p.exists()]
     if existing and not overwrite:
         raise ConfigError(f"{existing[0]} exists: pass --overwrite to replace certificates")
     ca = cert_paths(folder, CA)
@@ -176,5 +165,5 @@ def make_certs(folder: str | os.PathLike, names: Iterable[str],
         written = [ca.cert, ca.key]
     for name in names:
         _sign(folder, name, sans.get(name, ()), ca_key, ca_cert, days)
-        written += [*cert_paths(folder, name).__dict__.values()]
+        written += cert_paths(folder, name)
     return written
