@@ -5,7 +5,9 @@ certificate, with one of another authority, or a router whose certificate does n
 address it is reached at, links with no one and no sample crosses. With the policy of
 `cpsnav deploy acl` on the router, a certified node's samples on its own keys arrive, while
 what it puts on another node's keys, another node's token it declares and what it subscribes to
-beyond its inputs are refused. Every wait is bounded; every session is closed."""
+beyond its inputs are refused, and a session linked on a plain loopback listener of the same
+router (no certificate, no common name) may do nothing. Every wait is bounded; every session
+is closed."""
 
 import json
 import threading
@@ -77,9 +79,10 @@ def _open(stack: ExitStack, config: zenoh.Config) -> zenoh.Session:
     return stack.enter_context(opened(stack, config))
 
 
-def _router(stack: ExitStack, certs: Path, policy: dict | None = None) -> str:
+def _router(stack: ExitStack, certs: Path, policy: dict | None = None, *also: str) -> str:
+    """A router on a new tls/127.0.0.1 port (and the endpoints `also`); that port."""
     endpoint = f"tls/127.0.0.1:{free_port()}"
-    _open(stack, router_config([endpoint], certs, policy=policy))
+    _open(stack, router_config([endpoint, *also], certs, policy=policy))
     return endpoint
 
 
@@ -219,3 +222,26 @@ def test_the_access_control_lets_a_node_speak_only_on_its_own_keys(certs):
         assert sorted(spy.payloads) == sorted([b"forged cmd", b"forged elsewhere", b"forged bulk",
                                                b"frame", b"bulk", b"stop"])
         assert watch.alive == {wire.alive_key(PREFIX, n) for n in ("sensor", "guidance", "hub")}
+
+
+def test_under_the_policy_a_session_without_a_certificate_may_do_nothing(certs):
+    """A router that also listens on plain tcp/127.0.0.1: a session linked there has no
+    common name, so the default (deny) is all it gets."""
+    plain = f"tcp/127.0.0.1:{free_port()}"
+    policy = acl_policy(resolve_graph(cpsnav.load_scenario(FIG20)), PREFIX)
+    with ExitStack() as stack:
+        endpoint = _router(stack, certs, policy, plain)
+        guidance = _open(stack, client_config([endpoint], certs, "guidance"))
+        sensor = _open(stack, client_config([endpoint], certs, "sensor"))
+        local = _open(stack, client_config([plain], None, "none"))
+        assert len(local.info.routers_zid()) == 1  # linked, but allowed nothing
+        at_guidance = _subscribe(stack, guidance, wire.out_key(PREFIX, "sensor", "batch"))
+        at_local = _subscribe(stack, local, f"{PREFIX}/**")
+        time.sleep(0.3)
+        key = wire.out_key(PREFIX, "sensor", "batch")
+        local.put(key, b"forged")
+        sensor.put(key, b"frame")
+        assert at_guidance.wait_for(b"frame")
+        time.sleep(SETTLE_S)
+        assert at_guidance.payloads == [b"frame"]
+        assert at_local.payloads == [b"forged"]  # its own put, delivered locally
