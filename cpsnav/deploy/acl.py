@@ -82,18 +82,14 @@ def acl_policy(graph: Graph, prefix: str = ANY_RUN) -> dict:
     if taken := sorted({LAUNCHER, ROUTER} & set(graph.nodes)):
         raise ConfigError(f"node name {taken[0]!r} is the name of a deployment certificate "
                           f"({LAUNCHER}, {ROUTER}): rename the node")
-    names = [*graph.nodes, LAUNCHER]
-    rules = _common_rules(prefix) + _launcher_rules(prefix)
-    for name in graph.nodes:
-        rules += _node_rules(graph, name, prefix)
+    common = _common_rules(prefix)
+    own = {name: _node_rules(graph, name, prefix) for name in graph.nodes}
+    own[LAUNCHER] = _launcher_rules(prefix)
     return {
         "enabled": True,
         "default_permission": "deny",
-        "rules": rules,
-        "subjects": [{"id": n, "cert_common_names": [n]} for n in names],
-        "policies": [{"id": n, "subjects": [n],
-                      "rules": ["run/watch", "run/tokens", "run/subscribers",
-                                *(r["id"] for r in rules
-                                  if r["id"].startswith(f"{n}/"))]}
-                     for n in names],
+        "rules": common + [r for rules in own.values() for r in rules],
+        "subjects": [{"id": n, "cert_common_names": [n]} for n in own],
+        "policies": [{"id": n, "subjects": [n], "rules": [r["id"] for r in common + rules]}
+                     for n, rules in own.items()],
     }
