@@ -40,7 +40,7 @@ from typing import Any
 from cpsnav import rundir
 from cpsnav.atomic import write_bytes_atomic
 from cpsnav.config import ScenarioConfig, digest
-from cpsnav.endpoints import check_exposure
+from cpsnav.deploy.tls import check_secure
 from cpsnav.errors import ConfigError, Interrupted
 from cpsnav.graph import Graph
 from cpsnav.nodes import node_factory
@@ -123,7 +123,8 @@ def run(config: ScenarioConfig, out_dir: Path, status: bool = True,
     a run and `overwrite` is not given. `probe` (Zenoh, lockstep): the agents send a raw
     Zenoh probe before each batch, and the summary gives their one-way latency beside the
     bus hops' (benchmarks/graph_speed.py). `hosts` (a cpsnav.api.Hosts): how to join a run
-    over several hosts (the scenario's deployment); ConfigError (InsecureEndpoint) before
+    over several hosts (the scenario's deployment); ConfigError (a plain link off loopback without
+    `insecure`, cpsnav.deploy.tls.check_secure) before
     anything starts if it cannot be."""
     out_dir = Path(out_dir)
     rundir.check_free(out_dir, overwrite)
@@ -158,7 +159,7 @@ def _routed(config: ScenarioConfig, hosts, run_id: str):
     router = hosts.connect or deployment.router
     if router is None:
         raise ConfigError("deployment.router is not set: give --connect tcp/HOST:PORT")
-    check_exposure([router], hosts.insecure)
+    check_secure([router], tls=False, insecure=hosts.insecure)
     auth = None if hosts.auth is None else check_credentials(hosts.auth)
     remote = deployment.remote()
     if remote:
@@ -228,6 +229,9 @@ def _run_inproc(graph: Graph, factory, mode: str, recorder, line: StatusLine,
     timing["sim_time_s"] = result.sim_time_s
     timing["wall_time_s"] = result.wall_time_s
     timing["node_drops"] = result.node_drops
+    if graph.faults:
+        timing["fault_rejected"] = result.fault_rejected
+        timing["fault_missed_steps"] = result.fault_missed_steps
     if result.traceback:
         sys.stderr.write(result.traceback)
     return result.status, result.error

@@ -31,7 +31,8 @@ from pathlib import Path
 
 import zenoh
 
-from cpsnav.endpoints import check_endpoint, check_exposure, endpoint
+from cpsnav.deploy.tls import check_secure
+from cpsnav.endpoints import check_endpoint, endpoint
 from cpsnav.errors import ConfigError
 
 log = logging.getLogger(__name__)
@@ -108,7 +109,8 @@ def session_config(mode: str, listen: Sequence[str], connect: Sequence[str],
     conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     if auth is not None:
         _insert_auth(conf, auth)
-    # TLS (issue 14, to come): the transport/link/tls/* settings of tls/ endpoints go here
+    # TLS, to come: cpsnav.deploy.tls.apply_tls(conf, certs, name) for tls/ endpoints goes
+    # here, and check_secure(..., tls=True) in client_config and router_config
     return conf
 
 
@@ -133,9 +135,9 @@ def loopback_config(listen: Sequence[str] = (), connect: Sequence[str] = (),
 
 def client_config(router: str, auth: Path | None, insecure: bool) -> zenoh.Config:
     """A client of the router at `router` (retried for CONNECT_TIMEOUT_S): every message
-    goes through the router. InsecureEndpoint if `router` leaves the machine without TLS
-    and not `insecure` (cpsnav.endpoints.check_exposure)."""
-    check_exposure([router], insecure)
+    goes through the router. ConfigError if `router` is a plain link off loopback and not
+    `insecure` (cpsnav.deploy.tls.check_secure)."""
+    check_secure([router], tls=False, insecure=insecure)
     conf = session_config("client", [], [router], auth)
     conf.insert_json5("connect/timeout_ms", str(int(CONNECT_TIMEOUT_S * 1000)))
     return conf
@@ -150,7 +152,7 @@ def router_config(listen: Sequence[str], auth: Path | None, insecure: bool,
         listen = _endpoints_of(base.get_json("listen/endpoints"))
     if not listen:
         raise ValueError("the router listens nowhere: give --listen tcp/ADDR:PORT")
-    check_exposure(list(listen), insecure)
+    check_secure(listen, tls=False, insecure=insecure)
     return session_config("router", listen, [], auth, base)
 
 

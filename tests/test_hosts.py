@@ -1,6 +1,7 @@
 """Runs over several hosts, on loopback (the real hosts are tests/test_multihost.py's): the
 deployment section is validated, plain TCP off loopback is refused in one line unless
---insecure, the credentials are the owner's only, and a launcher names the remote agents that
+--insecure (cpsnav.deploy.tls.check_secure, tested in test_deploy.py, applied by every
+command), the credentials are the owner's only, and a launcher names the remote agents that
 did not come up (one without the run's credentials never does) or loaded another scenario.
 """
 
@@ -14,8 +15,7 @@ import pytest
 
 import cpsnav
 from cpsnav.cli import main
-from cpsnav.endpoints import check_exposure
-from cpsnav.errors import ConfigError, InsecureEndpoint
+from cpsnav.errors import ConfigError
 from cpsnav.zenoh_session import free_port, write_credentials
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,24 +50,10 @@ def test_a_deployment_runs_in_lockstep_only():
         cpsnav.load_scenario(FIG20, [_deployment()], run={"mode": "realtime"})
 
 
-def test_plain_tcp_leaves_loopback_only_with_insecure():
-    check_exposure(["tcp/127.0.0.1:7447", "tcp/127.3.0.1:1", "tcp/localhost:7447",
-                    "tcp/[::1]:7447"], insecure=False)
-    check_exposure(["tcp/10.0.0.1:7447", "tcp/robot.lan:7447"], insecure=True)
-    for ep in ("tcp/10.0.0.1:7447", "tcp/0.0.0.0:7447", "tcp/robot.lan:7447",
-               "tcp/[fe80::1]:7447"):
-        with pytest.raises(InsecureEndpoint, match="leaves this machine without TLS"):
-            check_exposure([ep], insecure=False)
-    with pytest.raises(InsecureEndpoint, match="tls/ endpoint needs TLS settings"):
-        check_exposure(["tls/10.0.0.1:7447"], insecure=True)
-    with pytest.raises(ValueError, match="PORT in"):
-        check_exposure(["tcp/10.0.0.1:0"], insecure=True)
-
-
 def test_every_command_refuses_plain_tcp_off_loopback_in_one_line(tmp_path, capsys):
     ep = "tcp/10.0.0.1:7447"
-    refusal = (f"cpsnav: {ep} leaves this machine without TLS: refused (give --insecure to "
-               f"allow plain TCP on a network you trust)")
+    refusal = ["cpsnav: config error:", f"endpoint {ep}: refusing a plain tcp link off "
+               f"loopback; use tls/10.0.0.1:7447 with --certs DIR, or pass --insecure"]
     commands = [["router", "--listen", ep],
                 ["agent", "plant", "--config", FIG20, "--run", "r", "--connect", ep],
                 ["run", FIG20, "--set", _deployment(ep), "--out", str(tmp_path / "run")],
@@ -75,7 +61,7 @@ def test_every_command_refuses_plain_tcp_off_loopback_in_one_line(tmp_path, caps
                  str(tmp_path / "run")]]
     for argv in commands:
         assert main(argv) == 2, argv
-        assert capsys.readouterr().err.splitlines() == [refusal]
+        assert capsys.readouterr().err.splitlines() == refusal
     assert not list(tmp_path.glob("run*/*"))  # refused before anything started
 
 

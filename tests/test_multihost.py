@@ -90,8 +90,8 @@ def test_fig20_over_three_hosts_hashes_as_in_process(tmp_path):
                 env={**os.environ, "PYTHONPATH": str(ROOT)})
             assert refused.returncode == 2, refused.stderr
             assert refused.stderr.strip().splitlines() == [
-                f"cpsnav: {ROUTER} leaves this machine without TLS: refused (give "
-                f"--insecure to allow plain TCP on a network you trust)"]
+                "cpsnav: config error:", f"endpoint {ROUTER}: refusing a plain tcp link off "
+                f"loopback; use tls/{ROUTER[4:]} with --certs DIR, or pass --insecure"]
             router_log = tmp_path / "router.log"
             router = _start(_cpsnav(ns["router"], "router", "--listen", ROUTER, *auth,
                                     "--insecure"), router_log)

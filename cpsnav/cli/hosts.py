@@ -9,7 +9,8 @@ FILE`, and the flags `cpsnav run` shares with them (README, "Deploying on severa
   fields as the launcher's: lockstep is then bit-identical to one machine);
 - `cpsnav credentials FILE`: new usrpwd credentials (mode 0600) to copy to every host and
   give as `--auth FILE` (or in the environment, CPSNAV_ZENOH_AUTH).
-Any endpoint off loopback without TLS is refused (exit 2, one line) unless `--insecure`.
+A plain link off loopback is refused (exit 2, cpsnav.deploy.tls.check_secure) unless
+`--insecure`; these commands take no certificates yet.
 """
 
 import argparse
@@ -21,7 +22,7 @@ from pathlib import Path
 
 from cpsnav import api
 from cpsnav.cli.config import add_set
-from cpsnav.endpoints import check_exposure
+from cpsnav.deploy.tls import check_secure
 from cpsnav.errors import ConfigError
 from cpsnav.zenoh_session import (
     AUTH_ENV,
@@ -96,12 +97,7 @@ def _agent(args: argparse.Namespace) -> int:
     connect = args.connect or (deployment.router if deployment else None)
     if connect is None:
         raise ConfigError("no router: give --connect tcp/HOST:PORT (or deployment.router)")
-    try:
-        check_exposure([connect], args.insecure)
-    except ConfigError:
-        raise
-    except ValueError as e:
-        raise ConfigError(f"--connect: {e}") from e
+    check_secure([connect], tls=False, insecure=args.insecure)
     prefix = wire.run_prefix(args.run)
     auth = credentials(args)
     logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,

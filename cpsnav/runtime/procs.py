@@ -119,7 +119,8 @@ class AgentProcesses:
         """What did not come up: the local agents (their logs) and the remote ones by host
         group."""
         local = [n for n in missing if n not in self.remote]
-        parts = [f"agent(s) {', '.join(local)} (logs in {self.log_dir})"] if local else []
+        parts = [f"agent(s) {', '.join(local)} (see {self.log_dir.name}/{local[0]}.log in "
+                 f"the run's folder)"] if local else []
         groups = sorted({self.remote[n] for n in missing if n in self.remote})
         parts += [f"remote agent(s) {', '.join(n for n in missing if self.remote.get(n) == g)}"
                   f" of host group {g}" for g in groups]
