@@ -45,6 +45,14 @@ def test_a_deployment_is_checked_against_the_graph(deployment, error):
         cpsnav.load_scenario(FIG20, [f"deployment={deployment}"])
 
 
+def test_the_shipped_deployment_is_fig20_on_two_hosts():
+    example = cpsnav.load_scenario(ROOT / "configs/examples/fig20_two_hosts.yaml")
+    fig20 = cpsnav.load_scenario(FIG20)
+    assert example.deployment.remote() == dict.fromkeys(("sensor", "guidance", "plant"), "robot")
+    assert (example.model_copy(update={"name": fig20.name, "deployment": None}).model_dump()
+            == fig20.model_dump())
+
+
 def test_a_deployment_runs_in_lockstep_only():
     with pytest.raises(ConfigError, match="lockstep only"):
         cpsnav.load_scenario(FIG20, [_deployment()], run={"mode": "realtime"})

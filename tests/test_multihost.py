@@ -6,7 +6,8 @@ The hosts are network namespaces on one bridged LAN that the test makes and alwa
 launcher (`cpsnav run`) with the controller, the monitor and the recorder, all with one
 shared credentials file (`cpsnav credentials`). Their links are plain TCP off loopback, so
 every command is given --insecure (TLS is not part of this yet); without it the launcher
-refuses to start. Fig. 20 runs in full (DURATION_S, its 30 s of simulated time).
+refuses to start. The scenario is the shipped configs/examples/fig20_two_hosts.yaml (Fig. 20
+in full, 30 s of simulated time, with its deployment; test_hosts.py checks it is Fig. 20).
 Needs root and `ip`: without them the tests fail, saying so.
 """
 
@@ -19,30 +20,16 @@ from pathlib import Path
 
 import netns
 import pytest
-import yaml
 
 import cpsnav
 
 ROOT = Path(__file__).resolve().parents[1]
-FIG20 = ROOT / "configs/paper/fig20_burst_loss.yaml"
-DURATION_S = 30.0  # the full figure
+SCENARIO = ROOT / "configs/examples/fig20_two_hosts.yaml"  # Fig. 20, deployed
 ROUTER = f"tcp/{netns.address(0)}:7447"
 HOSTS = {"router": [], "robot": ["sensor", "guidance", "plant"],
-         "base": ["controller", "monitor"]}
+         "base": ["controller", "monitor"]}  # as the scenario's deployment
 RUN_ID = "multihost-fig20"
 TIMEOUT_S = 120.0
-
-
-def _scenario(tmp_path: Path) -> Path:
-    """Fig. 20, shortened, with its deployment over the robot and base hosts."""
-    data = yaml.safe_load(FIG20.read_text())
-    data["run"]["duration_s"] = DURATION_S
-    data["deployment"] = {"router": ROUTER, "launcher": "base",
-                          "hosts": {h: n for h, n in HOSTS.items() if n},
-                          "ready_timeout_s": 60.0}
-    path = tmp_path / "fig20_hosts.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
 
 
 def _cpsnav(ns: str, *args: str) -> list[str]:
@@ -73,7 +60,8 @@ def _stop(procs: list[subprocess.Popen]) -> None:
 
 
 def test_fig20_over_three_hosts_hashes_as_in_process(tmp_path):
-    scenario = _scenario(tmp_path)
+    scenario = str(SCENARIO)
+    connect = ["--connect", ROUTER]  # the scenario's router is a placeholder
     creds = tmp_path / "credentials"
     subprocess.run([sys.executable, "-m", "cpsnav.cli", "credentials", str(creds)], cwd=ROOT,
                    check=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
@@ -84,8 +72,8 @@ def test_fig20_over_three_hosts_hashes_as_in_process(tmp_path):
     with netns.lan(list(HOSTS)) as ns:
         try:
             refused = subprocess.run(
-                _cpsnav(ns["base"], "run", str(scenario), "--run", RUN_ID, *auth, "--out",
-                        str(tmp_path / "refused")),
+                _cpsnav(ns["base"], "run", scenario, *connect, "--run", RUN_ID, *auth,
+                        "--out", str(tmp_path / "refused")),
                 cwd=ROOT, capture_output=True, text=True, timeout=60,
                 env={**os.environ, "PYTHONPATH": str(ROOT)})
             assert refused.returncode == 2, refused.stderr
@@ -97,13 +85,13 @@ def test_fig20_over_three_hosts_hashes_as_in_process(tmp_path):
                                     "--insecure"), router_log)
             procs.append(router)
             _wait_for_line(router_log, "cpsnav router: listening", router, 60)
-            agents = {name: _start(_cpsnav(ns["robot"], "agent", name, "--config",
-                                           str(scenario), "--run", RUN_ID, *auth,
-                                           "--insecure"), tmp_path / f"{name}.log")
+            agents = {name: _start(_cpsnav(ns["robot"], "agent", name, "--config", scenario,
+                                           *connect, "--run", RUN_ID, *auth, "--insecure"),
+                                   tmp_path / f"{name}.log")
                       for name in HOSTS["robot"]}
             procs += agents.values()
             launcher = subprocess.run(
-                _cpsnav(ns["base"], "run", str(scenario), "--run", RUN_ID, *auth,
+                _cpsnav(ns["base"], "run", scenario, *connect, "--run", RUN_ID, *auth,
                         "--insecure", "--out", str(out)),
                 cwd=ROOT, capture_output=True, text=True, timeout=TIMEOUT_S,
                 env={**os.environ, "PYTHONPATH": str(ROOT)})
@@ -121,19 +109,30 @@ def test_fig20_over_three_hosts_hashes_as_in_process(tmp_path):
     assert set(summary["agent_exit_status"]) == set(HOSTS["base"])  # the others ran elsewhere
     inproc = cpsnav.run(cpsnav.load_scenario(scenario), tmp_path / "inproc",
                         transport="inproc")
-    print(f"\nfig20 {DURATION_S:g} s over 3 namespaces: {summary['content_hash']} "
+    print(f"\nfig20 over 3 namespaces: {summary['content_hash']} "
           f"(in process: {inproc.content_hash}); {wall:.1f} s with the namespaces")
     assert summary["content_hash"] == inproc.content_hash
 
 
 def test_namespaces_are_removed_when_the_body_fails():
-    with pytest.raises(RuntimeError, match="the body failed"):  # noqa: PT012
-        with netns.lan(["a", "b"]) as ns:
-            sleeper = subprocess.Popen(["ip", "netns", "exec", ns["b"], "sleep", "600"],
-                                       start_new_session=True)
-            raise RuntimeError("the body failed")
-    assert sleeper.wait(10) is not None  # killed with its namespace
-    assert not [n for n in netns.namespaces() if n.startswith(f"{netns.PREFIX}{os.getpid()}-")]
+    sleeper = None
+    try:
+        with pytest.raises(RuntimeError, match="the body failed"):  # noqa: PT012
+            with netns.lan(["a", "b"]) as ns:
+                sleeper = subprocess.Popen(["ip", "netns", "exec", ns["b"], "sleep", "600"],
+                                           start_new_session=True)
+                deadline = time.monotonic() + 30
+                while str(sleeper.pid) not in netns.ip("netns", "pids", ns["b"]).split():
+                    assert time.monotonic() < deadline, "the sleeper never entered b"
+                    time.sleep(0.02)
+                raise RuntimeError("the body failed")
+        assert sleeper.wait(10) is not None  # killed with its namespace
+        assert not [n for n in netns.namespaces()
+                    if n.startswith(f"{netns.PREFIX}{os.getpid()}-")]
+    finally:
+        if sleeper is not None and sleeper.poll() is None:
+            sleeper.kill()
+            sleeper.wait()
 
 
 def test_leftovers_of_a_crashed_run_are_removed():
