@@ -4,7 +4,9 @@ The run's folder holds config.json (the resolved scenario) and summary.json (its
 hash and, when recorded, the versions it ran with). `verify` warns about every version that
 differs from the current environment, reruns the scenario (the stored run's mode and
 transport unless given) into `out` (default DIR/verify, replaced), and compares the content
-hashes; when they differ, it compares the two run.mcap files (cpsnav.record.divergence).
+hashes; when they differ, it compares the two run.mcap files (cpsnav.record.divergence). A
+run that was split over several hosts (its scenario's deployment) is rerun whole on this
+host: the content is the same wherever its nodes ran.
 """
 
 import json
@@ -105,6 +107,7 @@ def verify(run_dir: str | Path, *, transport: Literal["inproc", "zenoh"] | None 
     live status line on stderr."""
     run_dir = Path(run_dir)
     config, summary = stored_config(run_dir), stored_summary(run_dir)
+    config = config.model_copy(update={"deployment": None})  # every node here
     warnings = version_warnings(stored_versions(run_dir, summary))
     if warn is not None:
         for line in warnings:

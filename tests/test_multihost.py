@@ -6,8 +6,9 @@ The hosts are network namespaces on one bridged LAN that the test makes and alwa
 launcher (`cpsnav run`) with the controller, the monitor and the recorder, all with one
 shared credentials file (`cpsnav credentials`). Their links are plain TCP off loopback, so
 every command is given --insecure (TLS is not part of this yet); without it the launcher
-refuses to start. The scenario is the shipped configs/examples/fig20_two_hosts.yaml (Fig. 20
-in full, 30 s of simulated time, with its deployment; test_hosts.py checks it is Fig. 20).
+refuses to start. `cpsnav verify` then replays the split run on one host. The scenario is
+the shipped configs/examples/fig20_two_hosts.yaml (Fig. 20 in full, 30 s of simulated time,
+with its deployment; test_hosts.py checks it is Fig. 20).
 Needs root and `ip`: without them the tests fail, saying so.
 """
 
@@ -22,6 +23,7 @@ import netns
 import pytest
 
 import cpsnav
+from cpsnav.replay import verify
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "configs/examples/fig20_two_hosts.yaml"  # Fig. 20, deployed
@@ -112,6 +114,8 @@ def test_fig20_over_three_hosts_hashes_as_in_process(tmp_path):
     print(f"\nfig20 over 3 namespaces: {summary['content_hash']} "
           f"(in process: {inproc.content_hash}); {wall:.1f} s with the namespaces")
     assert summary["content_hash"] == inproc.content_hash
+    replay = verify(out)  # over Zenoh, every node on this host
+    assert replay.equal and replay.rerun.data["endpoint"].startswith("tcp/127.0.0.1:")
 
 
 def test_namespaces_are_removed_when_the_body_fails():
