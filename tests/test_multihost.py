@@ -150,3 +150,14 @@ def test_leftovers_of_a_crashed_run_are_removed():
     finally:
         if name in netns.namespaces():
             netns.remove(name)
+
+
+def test_without_root_the_multihost_tests_fail_saying_why():
+    netns.require()  # this test drops root itself: it needs root to start with
+    done = subprocess.run(
+        ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", sys.executable, "-c",
+         "import netns; netns.require()"], cwd=ROOT / "tests", capture_output=True, text=True,
+        timeout=60)
+    assert done.returncode != 0
+    assert ("multi-host test cannot run: not root (euid 65534): network namespaces need "
+            "root") in done.stderr
