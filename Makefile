@@ -4,7 +4,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 OUT ?= out
 
-.PHONY: demo test bench lint clean
+.PHONY: demo test bench lint clean docker-image docker-test
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -25,6 +25,14 @@ bench: $(STAMP)
 	$(PY) benchmarks/shim_overhead.py
 	$(PY) benchmarks/graph_speed.py
 	$(PY) benchmarks/sweep_speed.py
+
+# the image, offline on a debootstrap base if need be (docker/README.md); dockerd is started
+# when none answers and stopped afterwards. `make test` runs tests/test_docker.py too.
+docker-image: $(STAMP)
+	$(PY) docker/build.py
+
+docker-test: $(STAMP)
+	$(PY) -m pytest -q tests/test_docker.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
