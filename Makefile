@@ -27,12 +27,12 @@ bench: $(STAMP)
 	$(PY) benchmarks/sweep_speed.py
 
 # the image, offline on a debootstrap base if need be (docker/README.md); dockerd is started
-# when none answers and stopped afterwards. `make test` runs tests/test_docker.py too.
+# when none answers and stopped afterwards. `make test` runs the docker tests too.
 docker-image: $(STAMP)
 	$(PY) docker/build.py
 
 docker-test: $(STAMP)
-	$(PY) -m pytest -q tests/test_docker.py
+	$(PY) -m pytest -q tests/test_docker.py tests/test_docker_compose.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
