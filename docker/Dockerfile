@@ -7,35 +7,38 @@
 # Keep its CPython minor the host's (PYTHON_MINOR): lockstep runs are then bit-identical.
 ARG BASE=python:3.11-slim
 
-FROM ${BASE} AS build
+# The dependencies, in a venv: rebuilt only when the wheelhouse changes, and the wheels stay
+# out of the final image.
+FROM ${BASE} AS deps
+LABEL org.cpsnav.build=1
 ARG WHEELHOUSE=docker/no-wheels
 ARG PYTHON_MINOR=3.11
 RUN python3 -c "import sys; v = '%d.%d' % sys.version_info[:2]; \
 sys.exit(0 if v == '${PYTHON_MINOR}' else 'the base has Python ' + v + ', not ${PYTHON_MINOR}')"
 RUN python3 -m venv /opt/venv
-# the dependencies first: this layer is reused while the wheelhouse is unchanged
 COPY ${WHEELHOUSE} /wheels
 RUN if ls /wheels/*.whl >/dev/null 2>&1; then \
-      /opt/venv/bin/pip install --no-cache-dir --no-index /wheels/*.whl; \
+      /opt/venv/bin/pip install --no-cache-dir --no-index /wheels/*.whl \
+      && touch /opt/venv/.offline; \
     fi
+
+FROM ${BASE}
+LABEL org.cpsnav.build=1
+COPY --from=deps /opt/venv /opt/venv
 WORKDIR /opt/cpsnav
 COPY pyproject.toml README.md ./
 COPY cpsnav ./cpsnav
 COPY channel ./channel
 COPY agents ./agents
 COPY configs ./configs
-# editable, as on the host: `cpsnav demo` and the paper commands find configs/ next to cpsnav/
-RUN if ls /wheels/*.whl >/dev/null 2>&1; then \
-      /opt/venv/bin/pip install --no-cache-dir --no-index --find-links /wheels --no-deps -e . \
+# editable, as on the host: `cpsnav demo` and the paper commands find configs/ next to
+# cpsnav/. Offline, the build backend (setuptools) is the wheelhouse's, already in the venv.
+RUN if [ -e /opt/venv/.offline ]; then \
+      /opt/venv/bin/pip install --no-cache-dir --no-index --no-deps --no-build-isolation -e . \
       && /opt/venv/bin/pip check; \
     else \
       /opt/venv/bin/pip install --no-cache-dir -e .; \
     fi
-
-FROM ${BASE}
-COPY --from=build /opt/venv /opt/venv
-COPY --from=build /opt/cpsnav /opt/cpsnav
-WORKDIR /opt/cpsnav
 # matplotlib wants a writable config folder; a container may run as any user (--user)
 ENV PATH=/opt/venv/bin:$PATH MPLCONFIGDIR=/tmp/matplotlib PYTHONDONTWRITEBYTECODE=1
 ENTRYPOINT ["cpsnav"]

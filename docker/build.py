@@ -25,6 +25,7 @@ import contextlib
 import hashlib
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -45,6 +46,8 @@ DEBOOTSTRAP = "debootstrap"  # --base value that skips the pull
 DEFAULT_IMAGE = "cpsnav"
 SUITE = "bookworm"  # the host's Debian: the same CPython minor and the same libm
 BASE_PACKAGES = ("python3", "python3-venv")
+DEPS_STAGE = "deps"  # the Dockerfile's first stage, tagged IMAGE-deps to keep its cache
+BUILD_LABEL = "org.cpsnav.build=1"  # on both stages: prune only our superseded builds
 PULL_TIMEOUT_S = 60.0
 ENGINE_START_TIMEOUT_S = 60.0
 ENGINE_STOP_TIMEOUT_S = 30.0
@@ -231,6 +234,12 @@ def base_image(base: str) -> str:
 # --- the wheelhouse ----------------------------------------------------------------------------
 
 
+def canonical(name: str) -> str:
+    """A distribution's name as PEP 503 compares them: PyYAML, pydantic_core -> pyyaml,
+    pydantic-core."""
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
 def host_pins() -> list[str]:
     """`name==version` of every distribution this interpreter has (cpsnav itself left out)."""
     done = subprocess.run([sys.executable, "-m", "pip", "freeze", "--exclude-editable"],
@@ -277,41 +286,53 @@ def wheelhouse() -> Path:
 # --- the image ---------------------------------------------------------------------------------
 
 
-def build_image(image: str = DEFAULT_IMAGE, base: str = DEFAULT_BASE,
+def build_image(image: str = DEFAULT_IMAGE, base: str | None = None,
                 offline: bool = True) -> str:
-    """Build `image` from docker/Dockerfile on `base` (see base_image); with `offline`, its
-    packages come from the wheelhouse. The engine must answer (ensure_engine)."""
+    """Build `image` from docker/Dockerfile on `base` (default $BASE or DEFAULT_BASE; see
+    base_image); with `offline`, its packages come from the wheelhouse. The engine must
+    answer (ensure_engine)."""
     start = time.monotonic()
-    base_name = base_image(base)
+    base_name = base_image(base or os.environ.get("BASE", DEFAULT_BASE))
     wheels = str(wheelhouse().relative_to(ROOT)) if offline else NO_WHEELS
     log(f"docker build -t {image} (BASE={base_name}, WHEELHOUSE={wheels})")
-    done = subprocess.run(
-        ["docker", "build", "-f", str(ROOT / "docker" / "Dockerfile"), "-t", image,
-         "--build-arg", f"BASE={base_name}", "--build-arg", f"WHEELHOUSE={wheels}",
-         "--build-arg", f"PYTHON_MINOR={python_minor()}", str(ROOT)],
-        capture_output=True, text=True, check=False, env={**os.environ, "DOCKER_BUILDKIT": "0"})
-    if done.returncode != 0:
-        raise BuildError(f"docker build exited {done.returncode}:\n"
-                         f"{(done.stdout + done.stderr)[-3000:]}")
+    args = ["--build-arg", f"BASE={base_name}", "--build-arg", f"WHEELHOUSE={wheels}",
+            "--build-arg", f"PYTHON_MINOR={python_minor()}", str(ROOT)]
+    _docker_build("--target", DEPS_STAGE, "-t", f"{image}-{DEPS_STAGE}", *args)
+    _docker_build("-t", image, *args)
+    # the superseded builds of both stages (dangling, ours by the label); the tagged stages
+    # keep the layer cache
+    docker("image", "prune", "--force", "--filter", f"label={BUILD_LABEL}", timeout=300)
     log(f"image {image} built in {time.monotonic() - start:.0f} s")
     return image
 
 
+def _docker_build(*args: str) -> None:
+    """`docker build -f docker/Dockerfile ARGS` with the legacy builder (Debian's docker.io
+    has no buildx)."""
+    done = subprocess.run(["docker", "build", "-f", str(ROOT / "docker" / "Dockerfile"), *args],
+                          capture_output=True, text=True, check=False,
+                          env={**os.environ, "DOCKER_BUILDKIT": "0"})
+    if done.returncode != 0:
+        raise BuildError(f"docker build exited {done.returncode}:\n"
+                         f"{(done.stdout + done.stderr)[-3000:]}")
+
+
 def image_versions(image: str) -> dict[str, str]:
-    """The Python version and every installed distribution's version in `image`."""
+    """The Python version and every installed distribution's version in `image` (names as
+    `canonical` makes them)."""
     script = ("import importlib.metadata as m, json, platform; print(json.dumps("
-              "{'python': platform.python_version(), **{d.metadata['Name'].lower(): d.version"
+              "{'python': platform.python_version(), **{d.metadata['Name']: d.version"
               " for d in m.distributions()}}))")
     done = docker("run", "--rm", "--network", "none", "--entrypoint", "python", image,
                   "-c", script, timeout=120)
-    return json.loads(done.stdout)
+    return {canonical(name): version for name, version in json.loads(done.stdout).items()}
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python docker/build.py", description=__doc__.split(
         "\n")[0])
     parser.add_argument("--image", default=DEFAULT_IMAGE, help="tag of the image built")
-    parser.add_argument("--base", default=os.environ.get("BASE", DEFAULT_BASE),
+    parser.add_argument("--base",
                         help=f"base image (default $BASE or {DEFAULT_BASE}); "
                              f"'{DEBOOTSTRAP}' builds a Debian {SUITE} base without pulling")
     parser.add_argument("--online", action="store_true",

@@ -23,7 +23,8 @@ SHM_SIZE = "512m"
 def test_the_image_has_the_hosts_python_minor_and_package_versions(image):
     inside = build.image_versions(image)
     assert inside["python"].rsplit(".", 1)[0] == build.python_minor(), inside
-    host = dict(pin.lower().split("==") for pin in build.host_pins())
+    host = {build.canonical(name): version
+            for name, version in (pin.split("==") for pin in build.host_pins())}
     ours = {name: version for name, version in inside.items()
             if name not in ("python", "pip", "setuptools", "cpsnav")}
     assert "numpy" in ours and "eclipse-zenoh" in ours, ours
