@@ -20,10 +20,10 @@ from cpsnav import api
 COMPOSE = ROOT / "docker" / "compose.yaml"
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def compose() -> list[str]:
-    """The docker-compose command of a project of this test's own (checked before the image is
-    built: the prerequisites the image does not cover)."""
+    """The docker-compose command of a project of this module's own; its prerequisites are
+    checked before the image is built (the test asks for this fixture first)."""
     if shutil.which("docker-compose") is None:
         pytest.fail("no `docker-compose`: install Debian's docker-compose")
     has_router = subprocess.run([sys.executable, "-m", "cpsnav.cli", "router", "--help"],
