@@ -9,10 +9,11 @@ import os
 import re
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from channel.config import ChannelConfig, check_link_name
 from cpsnav.configbase import Strict, read_mapping, validate
+from cpsnav.fault_config import NODE_FAULTS, FaultConfig
 from cpsnav.loader import is_import_path
 
 PositiveFloat = Annotated[float, Field(gt=0)]
@@ -365,6 +366,7 @@ class RecordingConfig(Strict):
     flush_s: PositiveFloat = 1.0
 
 
+MAX_SWITCHES = 2e6  # a timed Gilbert-Elliott chain's state switches in one run (16 MB)
 SAFE_NAME = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,99}$")  # no '/', not hidden, not '..'
 
 
@@ -381,6 +383,7 @@ class ScenarioConfig(Strict):
     monitor: MonitorConfig = MonitorConfig()
     recording: RecordingConfig = RecordingConfig()
     run: RunConfig = RunConfig()
+    faults: list[FaultConfig] = []
 
     @field_validator("name")
     @classmethod
@@ -389,6 +392,49 @@ class ScenarioConfig(Strict):
             raise ValueError("the name goes into paths (out/runs/<name>-seed<seed>): up to 100 "
                              "letters, digits, '_', '.', '-', not starting with '.'")
         return v
+
+    @field_validator("run")
+    @classmethod
+    def _bounded_switching(cls, run: RunConfig, info: ValidationInfo) -> RunConfig:
+        """A timed Gilbert-Elliott chain switching more than MAX_SWITCHES times in the run
+        would draw (and keep) that many sojourns: refused."""
+        graph = info.data.get("graph")
+        for i, edge in enumerate(graph.edges if graph else ()):
+            for j, spec in enumerate(edge.channel.loss if edge.channel else ()):
+                if spec.kind == "timed_gilbert_elliott" and (
+                        spec.switches(run.duration_s) > MAX_SWITCHES):
+                    raise ValueError(
+                        f"graph.edges[{i}].channel.loss[{j}]: mean_good_s + mean_bad_s = "
+                        f"{spec.mean_good_s + spec.mean_bad_s:g} s gives "
+                        f"{spec.switches(run.duration_s):.3g} state switches in "
+                        f"{run.duration_s:g} s, more than {MAX_SWITCHES:.0e}; a chain that "
+                        f"fast is a bernoulli loss at the link's rate")
+        return run
+
+    @field_validator("faults")
+    @classmethod
+    def _faults_name_the_graph(cls, faults: list, info: ValidationInfo) -> list:
+        graph, run = info.data.get("graph"), info.data.get("run")
+        if graph is None or run is None:
+            return faults  # their own errors are reported
+        nodes, edges = graph.nodes, {e.label for e in graph.edges}
+        for i, f in enumerate(faults):
+            where = f"faults[{i}] ({f.kind})"
+            if f.kind in NODE_FAULTS:
+                if f.node not in nodes:
+                    raise ValueError(f"{where}: no node {f.node!r}; nodes: {', '.join(nodes)}")
+                if nodes[f.node].kind == "plant":
+                    raise ValueError(f"{where}: {f.node} is the plant, the physical robot and "
+                                     f"its world, which cannot crash or stall")
+            elif f.edge not in edges:
+                raise ValueError(f"{where}: no edge {f.edge!r}; edges: {', '.join(edges)}")
+            if f.at_s >= run.duration_s:
+                raise ValueError(f"{where}: at_s {f.at_s} is not within the run (duration_s "
+                                 f"{run.duration_s})")
+        if faults and run.mode == "realtime" and run.transport == "zenoh":
+            raise ValueError("faults are simulated-time events: they need run.mode lockstep "
+                             "over Zenoh (realtime runs them only with run.transport inproc)")
+        return faults
 
 
 # --- loading -----------------------------------------------------------------------------
