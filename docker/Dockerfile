@@ -37,7 +37,7 @@ RUN if [ -e /opt/venv/.offline ]; then \
       /opt/venv/bin/pip install --no-cache-dir --no-index --no-deps --no-build-isolation -e . \
       && /opt/venv/bin/pip check; \
     else \
-      /opt/venv/bin/pip install --no-cache-dir -e .; \
+      /opt/venv/bin/pip install --no-cache-dir -e '.[deploy]'; \
     fi
 # matplotlib wants a writable config folder; a container may run as any user (--user)
 ENV PATH=/opt/venv/bin:$PATH MPLCONFIGDIR=/tmp/matplotlib PYTHONDONTWRITEBYTECODE=1

@@ -46,6 +46,7 @@ DEBOOTSTRAP = "debootstrap"  # --base value that skips the pull
 DEFAULT_IMAGE = "cpsnav"
 SUITE = "bookworm"  # the host's Debian: the same CPython minor and the same libm
 BASE_PACKAGES = ("python3", "python3-venv")
+IMAGE_EXTRAS = ("deploy",)  # `cpsnav certs` in a container too (the Dockerfile's [deploy])
 DEPS_STAGE = "deps"  # the Dockerfile's first stage, tagged IMAGE-deps to keep its cache
 BUILD_LABEL = "org.cpsnav.build=1"  # on both stages: prune only our superseded builds
 PULL_TIMEOUT_S = 60.0
@@ -249,9 +250,13 @@ def host_pins() -> list[str]:
 
 
 def dependencies() -> list[str]:
-    """cpsnav's run-time requirements (pyproject.toml) and its build backend."""
-    project = tomllib.loads((ROOT / "pyproject.toml").read_text())
-    return [*project["project"]["dependencies"], *project["build-system"]["requires"]]
+    """cpsnav's run-time requirements (pyproject.toml), those of the IMAGE_EXTRAS and its
+    build backend."""
+    pyproject = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    extras = pyproject["project"]["optional-dependencies"]
+    return [*pyproject["project"]["dependencies"],
+            *(req for extra in IMAGE_EXTRAS for req in extras[extra]),
+            *pyproject["build-system"]["requires"]]
 
 
 def wheelhouse() -> Path:

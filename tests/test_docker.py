@@ -27,7 +27,7 @@ def test_the_image_has_the_hosts_python_minor_and_package_versions(image):
             for name, version in (pin.split("==") for pin in build.host_pins())}
     ours = {name: version for name, version in inside.items()
             if name not in ("python", "pip", "setuptools", "cpsnav")}
-    assert "numpy" in ours and "eclipse-zenoh" in ours, ours
+    assert {"numpy", "eclipse-zenoh", "cryptography"} <= set(ours), ours
     differ = {name: (version, host.get(name)) for name, version in ours.items()
               if host.get(name) != version}
     assert not differ, f"(image, host) versions differ: {differ}"
