@@ -50,6 +50,10 @@ IMAGE_EXTRAS = ("deploy",)  # `cpsnav certs` in a container too (the Dockerfile'
 DEPS_STAGE = "deps"  # the Dockerfile's first stage, tagged IMAGE-deps to keep its cache
 BUILD_LABEL = "org.cpsnav.build=1"  # on both stages: prune only our superseded builds
 PULL_TIMEOUT_S = 60.0
+# A dockerd started here changes nothing in the host's network: no iptables rules, no
+# forwarding, no docker0 (its FORWARD policy DROP and ip_forward=1 would outlive it). Its
+# containers get --network none or a user-defined (compose) network; nothing needs more.
+DOCKERD_FLAGS = ("--iptables=false", "--ip-forward=false", "--bridge=none")
 ENGINE_START_TIMEOUT_S = 60.0
 ENGINE_STOP_TIMEOUT_S = 30.0
 
@@ -126,8 +130,9 @@ def ensure_engine() -> Engine:
     CACHE.mkdir(parents=True, exist_ok=True)
     log_path = CACHE / "dockerd.log"
     with open(log_path, "ab") as log_file:
-        process = subprocess.Popen([dockerd], stdout=log_file, stderr=subprocess.STDOUT,
-                                   stdin=subprocess.DEVNULL, start_new_session=True)
+        process = subprocess.Popen([dockerd, *DOCKERD_FLAGS], stdout=log_file,
+                                   stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                   start_new_session=True)
     engine = Engine(process)
     deadline = time.monotonic() + ENGINE_START_TIMEOUT_S
     while time.monotonic() < deadline:
@@ -302,6 +307,8 @@ def build_image(image: str = DEFAULT_IMAGE, base: str | None = None,
     log(f"docker build -t {image} (BASE={base_name}, WHEELHOUSE={wheels})")
     args = ["--build-arg", f"BASE={base_name}", "--build-arg", f"WHEELHOUSE={wheels}",
             "--build-arg", f"PYTHON_MINOR={python_minor()}", str(ROOT)]
+    if offline:
+        args = ["--network", "none", *args]  # the build reads no network
     _docker_build("--target", DEPS_STAGE, "-t", f"{image}-{DEPS_STAGE}", *args)
     _docker_build("-t", image, *args)
     # the superseded builds of both stages (dangling, ours by the label); the tagged stages
