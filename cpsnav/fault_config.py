@@ -41,28 +41,25 @@ class CrashFault(Strict):
         return self.restart_s
 
 
-class StallFault(Strict):
+class _Window(Strict):
+    at_s: Seconds
+    for_s: Duration
+
+    @property
+    def until_s(self) -> float:
+        return self.at_s + self.for_s
+
+
+class StallFault(_Window):
     """The node freezes for for_s: it runs no step and emits nothing, but keeps its state and
     what was sent to it, which its first step after the stall consumes."""
 
     kind: Literal["stall"]
     node: str
-    at_s: Seconds
-    for_s: Duration
-
-    @property
-    def until_s(self) -> float:
-        return self.at_s + self.for_s
 
 
-class _EdgeFault(Strict):
+class _EdgeFault(_Window):
     edge: str
-    at_s: Seconds
-    for_s: Duration
-
-    @property
-    def until_s(self) -> float:
-        return self.at_s + self.for_s
 
 
 class PartitionFault(_EdgeFault):

@@ -77,11 +77,14 @@ def _drive(node, n_steps=10):
     return out
 
 
-def test_a_crash_loses_state_and_inbox_and_a_restart_builds_the_node_anew():
-    config = validate_scenario("s", _scenario(
-        {"kind": "crash", "node": "controller", "at_s": 0.3, "restart_s": 0.6}))
+def _faulty(fault: dict) -> FaultyNode:
+    """A Counter with `fault`; Counter.builds counts from 0."""
     Counter.builds = 0
-    node = FaultyNode(Counter(), Counter, config.faults)
+    return FaultyNode(Counter(), Counter, validate_scenario("s", _scenario(fault)).faults)
+
+
+def test_a_crash_loses_state_and_inbox_and_a_restart_builds_the_node_anew():
+    node = _faulty({"kind": "crash", "node": "controller", "at_s": 0.3, "restart_s": 0.6})
     emits = _drive(node)
     assert [len(e) for e in emits] == [1, 1, 1, 0, 0, 0, 1, 1, 1, 1]  # down at 0.3-0.5 s
     assert Counter.builds == 2 and node.missed == 3
@@ -90,17 +93,12 @@ def test_a_crash_loses_state_and_inbox_and_a_restart_builds_the_node_anew():
 
 
 def test_a_crash_without_restart_lasts_to_the_end():
-    config = validate_scenario("s", _scenario({"kind": "crash", "node": "controller",
-                                               "at_s": 0.5}))
-    node = FaultyNode(Counter(), Counter, config.faults)
+    node = _faulty({"kind": "crash", "node": "controller", "at_s": 0.5})
     assert [len(e) for e in _drive(node)] == [1] * 5 + [0] * 5 and node.missed == 5
 
 
 def test_a_stall_keeps_state_and_inbox_for_its_first_step_after():
-    config = validate_scenario("s", _scenario(
-        {"kind": "stall", "node": "guidance", "at_s": 0.2, "for_s": 0.3}))
-    Counter.builds = 0
-    node = FaultyNode(Counter(), Counter, config.faults)
+    node = _faulty({"kind": "stall", "node": "guidance", "at_s": 0.2, "for_s": 0.3})
     emits = _drive(node)
     assert [len(e) for e in emits] == [1, 1, 0, 0, 0, 1, 1, 1, 1, 1]
     assert Counter.builds == 1 and node.missed == 3 and node.inner.steps == 7
