@@ -9,7 +9,7 @@ OUT ?= out
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev,dask]'
+	$(PY) -m pip install -q -e '.[dev,dask,live]'
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -40,11 +40,13 @@ def default_out(config: ScenarioConfig) -> Path:
 def run(config: ScenarioConfig, out: str | os.PathLike | None = None, *,
         seed: int | None = None, transport: Literal["zenoh", "inproc"] | None = None,
         mode: Literal["lockstep", "realtime"] | None = None, duration: float | None = None,
-        status: bool = False, overwrite: bool = False) -> Summary:
+        status: bool = False, overwrite: bool = False,
+        live_port: int | None = None) -> Summary:
     """Run `config` (with the run fields given replaced) into `out` (default_out if None);
     the run's Summary. `status`: draw the live status line on stderr. A folder that holds a
     run is replaced, once the new run is written, only with `overwrite` (ConfigError before
-    the run otherwise)."""
+    the run otherwise). `live_port`: serve the run live to Foxglove on 127.0.0.1:live_port
+    (the `live` extra; cpsnav.record.live)."""
     from cpsnav import launch
 
     fields = {"seed": seed, "transport": transport, "mode": mode, "duration_s": duration}
@@ -54,5 +56,5 @@ def run(config: ScenarioConfig, out: str | os.PathLike | None = None, *,
         data["run"] = {**data["run"], **changes}
         config = validate_scenario("<cpsnav.run arguments>", data)
     out_dir = Path(out) if out is not None else default_out(config)
-    return Summary.from_dict(launch.run(config, out_dir, status=status,
-                                             overwrite=overwrite), out_dir)
+    return Summary.from_dict(launch.run(config, out_dir, status=status, overwrite=overwrite,
+                                        live_port=live_port), out_dir)

@@ -15,7 +15,8 @@ runs at once never hear each other; only the run's own processes, which hold its
 are on its bus (cpsnav.runtime.zenoh_run). An agent that dies, Ctrl-C (SIGINT) or SIGTERM end
 the run with status "aborted" and an error naming the cause; what was recorded is kept. A
 live status line (~4 Hz, `\\r`) on stderr shows sim time, real-time factor, losses and the
-monitor's state.
+monitor's state. `live_port`: the recorder also serves the run to Foxglove on
+127.0.0.1:live_port (cpsnav.record.live), the URL said on stderr before the run starts.
 
 Measurements in the summary (wall clock, never hashed): zenoh runs add startup_s and
 recorder_cpu_s; zenoh lockstep bus_hop_ms and bus_hop_ms_by_link (one-way latency of each
@@ -36,7 +37,7 @@ from cpsnav.config import ScenarioConfig
 from cpsnav.errors import Interrupted
 from cpsnav.graph import Graph
 from cpsnav.nodes import node_factory
-from cpsnav.record import Recorder
+from cpsnav.record import Recorder, live
 from cpsnav.record.recorder_process import RecorderProcess
 from cpsnav.runtime import signals
 from cpsnav.runtime.shm import SegmentLog
@@ -107,21 +108,26 @@ class StatusLine:
 
 
 def run(config: ScenarioConfig, out_dir: Path, status: bool = True,
-        probe: bool = False, overwrite: bool = False) -> dict[str, Any]:
+        probe: bool = False, overwrite: bool = False,
+        live_port: int | None = None) -> dict[str, Any]:
     """Run the scenario; write run.mcap and summary.json into out_dir; return the summary.
     The run is written into a partial folder beside out_dir and moved into place once its
     summary is written (cpsnav.rundir); ConfigError before anything starts if out_dir holds
     a run and `overwrite` is not given. `probe` (Zenoh, lockstep): the agents send a raw
     Zenoh probe before each batch, and the summary gives their one-way latency beside the
-    bus hops' (benchmarks/graph_speed.py)."""
+    bus hops' (benchmarks/graph_speed.py). `live_port`: serve the run live to Foxglove
+    (ConfigError before anything starts if foxglove-sdk is missing or the port is taken)."""
     out_dir = Path(out_dir)
     rundir.check_free(out_dir, overwrite)
+    if live_port is not None:
+        live.check_available(live_port)
     graph, factory = node_factory(config)
     run_id = secrets.token_hex(16)  # the key prefix cpsnav/<run id>: not guessable
     with rundir.Staging(out_dir, run_id) as stage:
         previous = signals.install()
         try:
-            summary = _record(config, graph, factory, stage.path, run_id, status, probe)
+            summary = _record(config, graph, factory, stage.path, run_id, status, probe,
+                              live_port)
             stage.commit(overwrite)  # signals still held: the run is moved in whole
         finally:
             signals.restore(previous)
@@ -129,16 +135,20 @@ def run(config: ScenarioConfig, out_dir: Path, status: bool = True,
 
 
 def _record(config: ScenarioConfig, graph: Graph, factory, out_dir: Path, run_id: str,
-            status: bool, probe: bool) -> dict[str, Any]:
+            status: bool, probe: bool, live_port: int | None) -> dict[str, Any]:
     """Run the scenario into out_dir (config.json, run.mcap, summary.json); the summary.
     SIGINT and SIGTERM (installed by the caller) are held from the shutdown on."""
     meta = {"transport": config.run.transport, "mode": config.run.mode, "run_id": run_id}
     config_path = out_dir / "config.json"  # every run's: `cpsnav verify DIR` replays it
     write_bytes_atomic(config_path, config.model_dump_json(by_alias=True, indent=2).encode())
     if config.run.transport == "inproc":
-        recorder = Recorder(out_dir, config, meta)
+        recorder = Recorder(out_dir, config, meta, live_port)
     else:
-        recorder = RecorderProcess(RECORDER_COMMAND, out_dir, config_path, meta)
+        live_args = [] if live_port is None else ["--live-port", str(live_port)]
+        recorder = RecorderProcess([*RECORDER_COMMAND, *live_args], out_dir, config_path, meta)
+    if live_port is not None:
+        sys.stderr.write(f"live view: {live.url(live_port)} (Foxglove: open a connection, "
+                         f"Foxglove WebSocket; layout {live.LAYOUT})\n")
     line = StatusLine(recorder, config.run.duration_s, status)
     timing: dict[str, Any] = {"mode": config.run.mode, "transport": config.run.transport,
                               "run_id": run_id}

@@ -223,7 +223,8 @@ def test_mcap_topics_schemas_and_log_times(recorded):
     assert schemas == {
         "/scene": "foxglove.SceneUpdate", "/plant/pose": "foxglove.PoseInFrame",
         "/sensor/frame": "foxglove.RawImage", "/plant/truth": "cpsnav.Truth",
-        "/controller/reference": "cpsnav.Reference", "/controller/cmd": "cpsnav.Command",
+        "/controller/reference": "cpsnav.Reference",
+        "/controller/reference/pose": "foxglove.PoseInFrame", "/controller/cmd": "cpsnav.Command",
         "/guidance/desired": "cpsnav.Desired", "/plant/event": "cpsnav.Collision",
         "/monitor/signals": "cpsnav.MonitorSample", "/monitor/holds": "cpsnav.LossHold",
         "/channel/fates": "cpsnav.FateRecord",
@@ -250,6 +251,13 @@ def test_pose_and_depth_conversions(recorded):
     out, _ = recorded
     rec = read_run(out / "run.mcap")
     assert rec.complete
+    references = rec.messages["/controller/reference"]
+    poses = rec.messages["/controller/reference/pose"]  # the reference (24) for the 3D view
+    assert [t for t, _ in poses] == [t for t, _ in references] and poses
+    for (_, ref), (_, ref_pose) in zip(references, poses, strict=True):
+        q, p = ref_pose["pose"]["orientation"], ref_pose["pose"]["position"]
+        assert_allclose([p["x"], p["y"], 2 * math.atan2(q["z"], q["w"])],
+                        [ref["x_d"], ref["y_d"], ref["theta_d"]], rtol=1e-12, atol=1e-15)
     _, pose = rec.messages["/plant/pose"][3]
     q = pose["pose"]["orientation"]
     assert_allclose(2 * math.atan2(q["z"], q["w"]), 0.3, rtol=1e-12)

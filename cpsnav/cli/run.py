@@ -13,7 +13,7 @@ from typing import Any
 from cpsnav import api
 from cpsnav.cli import out_folder
 from cpsnav.cli.config import add_set
-from cpsnav.record import expect
+from cpsnav.record import expect, live
 
 RUN_FIELDS = ("seed", "mode", "transport", "duration_s")  # flags applied after every --set
 
@@ -54,6 +54,13 @@ def format_summary(summary: dict, out_dir: Path) -> str:
     return "\n".join(lines)
 
 
+def _port(text: str) -> int:
+    port = int(text)
+    if not 1 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"{text} is no port (1-65535)")
+    return port
+
+
 def _run(args: argparse.Namespace) -> int:
     fields = {field: getattr(args, field) for field in RUN_FIELDS}
     config = api.load_scenario(args.config, args.set or (), run=fields)
@@ -63,7 +70,10 @@ def _run(args: argparse.Namespace) -> int:
     expect.check(expectations, config)  # before anything starts: exit 2
     out_dir = out_folder(args.out) if args.out else out_folder(str(api.default_out(config)),
                                                                 "output folder")
-    summary = api.run(config, out_dir, status=True, overwrite=args.overwrite)
+    live_port = args.live_port if args.live_port is not None else (
+        live.DEFAULT_PORT if args.live else None)
+    summary = api.run(config, out_dir, status=True, overwrite=args.overwrite,
+                      live_port=live_port)
     print(format_summary(summary.data, out_dir))
     if not expectations:
         return 0 if summary.completed else 1
@@ -84,6 +94,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="replace the run already in the output folder (once the new run is "
                         "written; without it, an occupied folder exits 2)")
+    p.add_argument("--live", action="store_true",
+                   help=f"serve the run live to Foxglove on ws://{live.HOST}:{live.DEFAULT_PORT} "
+                        f"(layout {live.LAYOUT}; needs the live extra)")
+    p.add_argument("--live-port", type=_port, metavar="N",
+                   help="as --live, on port N of 127.0.0.1")
     add_set(p)
     p.add_argument("--expect", action="append", metavar="EXPR",
                    help="what must hold, e.g. 'collided == false' or 'min_clearance_m > 0.1 "

@@ -25,7 +25,7 @@ import orjson
 
 from channel.records import FateRecord
 from cpsnav.config import Box, Cylinder, Wall, WorldConfig
-from cpsnav.messages import TYPES, Pose
+from cpsnav.messages import TYPES, Pose, Reference
 from cpsnav.record.mcap_writer import ChunkedWriter
 
 WORLD_FRAME = "world"
@@ -138,6 +138,20 @@ def pose_in_frame(t_ns: int, msg: Pose) -> dict:
             "pose": _yaw_pose(msg.x, msg.y, 0.0, msg.theta)}
 
 
+def reference_pose(t_ns: int, msg: Reference) -> dict:
+    """The reference (24) (x_d, y_d, theta_d) as a foxglove.PoseInFrame (ours: for the 3D view)."""
+    return {"timestamp": stamp(t_ns), "frame_id": WORLD_FRAME,
+            "pose": _yaw_pose(msg.x_d, msg.y_d, 0.0, msg.theta_d)}
+
+
+def fate_data(record: FateRecord, text: str) -> bytes:
+    """The JSON of a fate record: its canonical JSON `text` (re-encoded only if not finite)."""
+    if math.isfinite(record.t_send) and (record.t_deliver is None
+                                         or math.isfinite(record.t_deliver)):
+        return text.encode()
+    return to_json(record)
+
+
 @functools.cache
 def _nearest(n_in: int, n_out: int) -> np.ndarray:
     """The source index of each of `n_out` samples resized from `n_in` by nearest-neighbour,
@@ -227,11 +241,7 @@ class McapOut:
     def write_fate(self, channel: int, t_ns: int, record: FateRecord, text: str,
                    sequence: int) -> None:
         """A fate record from its canonical JSON `text` (re-encoded only if not finite)."""
-        if math.isfinite(record.t_send) and (record.t_deliver is None
-                                             or math.isfinite(record.t_deliver)):
-            self.write(channel, t_ns, text.encode(), sequence)
-        else:
-            self.write(channel, t_ns, to_json(record), sequence)
+        self.write(channel, t_ns, fate_data(record, text), sequence)
 
     def metadata(self, name: str, data: dict[str, str]) -> None:
         self._writer.add_metadata(name, data)

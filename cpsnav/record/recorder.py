@@ -4,11 +4,14 @@ State: the open DIR/run.mcap, the content hash, the summary builder, per-topic c
 Inputs: every emit (node, port, t_ns, seq, msg, payload) and every edge decision.
 Outputs: DIR/run.mcap (all topics, fates, monitor signals, the scene, run metadata; log time =
 simulated time), DIR/summary.json at `finish`, `content_hash`, `status()`.
-Parameters: config.recording (depth_every_n, depth_scale, flush_s).
+Parameters: config.recording (depth_every_n, depth_scale, flush_s); `live_port`: also serve
+every message of run.mcap live to Foxglove on 127.0.0.1:live_port (cpsnav.record.live).
 
 Topics: /<node>/<port> for every emit (so /sensor/frame holds the depth images, and
-/monitor/signals and /monitor/holds the monitor's samples and loss holds), /channel/fates (the
-FateRecords of the edges with a channel), /scene (the obstacles, once at t = 0). An ideal edge
+/monitor/signals and /monitor/holds the monitor's samples and loss holds), /<node>/<port>/pose
+beside each Reference topic (ours: its reference (24) as a foxglove.PoseInFrame, for the 3D
+view), /channel/fates (the FateRecords of the edges with a channel), /scene (the obstacles,
+once at t = 0). An ideal edge
 (`channel: null`) delivers every message at once, so its fates say nothing the emits do not:
 they are counted (summary.json links) and hashed like every fate, but not written to run.mcap.
 Depth frames are hashed in full but recorded every depth_every_n-th (by the emit's seq), scaled
@@ -27,8 +30,8 @@ from typing import Any, Literal
 from channel.records import FateRecord
 from cpsnav.atomic import write_json_atomic
 from cpsnav.config import ScenarioConfig
-from cpsnav.messages import DepthFrame, Message, Pose, encode
-from cpsnav.record import mcap_out
+from cpsnav.messages import DepthFrame, Message, Pose, Reference, encode
+from cpsnav.record import live, mcap_out
 from cpsnav.record.hashing import ContentHash
 from cpsnav.record.summary import SummaryBuilder, check_timing
 from cpsnav.versions import HASHED, versions
@@ -57,7 +60,8 @@ def _schema(msg: Message) -> str:
 class Recorder:
     """Records one run into `out_dir` (run.mcap now, summary.json at `finish`)."""
 
-    def __init__(self, out_dir: str | Path, config: ScenarioConfig, meta: dict[str, Any]):
+    def __init__(self, out_dir: str | Path, config: ScenarioConfig, meta: dict[str, Any],
+                 live_port: int | None = None):
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.config = config
@@ -66,8 +70,16 @@ class Recorder:
         self._lock = threading.Lock()
         self._hash = ContentHash()
         self._summary = SummaryBuilder()
-        self._out = mcap_out.McapOut(open(self.mcap_path, "wb"))
+        server = None if live_port is None else live.LiveServer(live_port)  # a taken port first
+        try:
+            out = mcap_out.McapOut(open(self.mcap_path, "wb"))
+        except BaseException:
+            if server is not None:
+                server.stop()
+            raise
+        self._out = out if server is None else live.LiveOut(out, server)
         self._channels: dict[tuple[str, str], int] = {}  # (node, port) -> channel id
+        self._poses: dict[tuple[str, str], int] = {}  # (node, port) of a Reference -> its pose's
         self._fates = 0
         self._ideal = frozenset(e.label for e in config.graph.edges if e.channel is None)
         self._closed = False
@@ -175,6 +187,12 @@ class Recorder:
         else:
             data = mcap_out.message_data(msg)
         self._out.write(self._channel(node, port, msg), t_ns, data, seq)
+        if isinstance(msg, Reference):
+            pose = self._poses.get((node, port))
+            if pose is None:
+                pose = self._out.channel(f"/{node}/{port}/pose", "foxglove.PoseInFrame")
+                self._poses[(node, port)] = pose
+            self._out.write(pose, t_ns, mcap_out.to_json(mcap_out.reference_pose(t_ns, msg)), seq)
 
     def _channel(self, node: str, port: str, msg: Message) -> int:
         """The channel of /<node>/<port> (registered with the schema of `msg` on first use)."""

@@ -421,6 +421,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--config", required=True, type=Path, help="the resolved config (JSON)")
     p.add_argument("--meta", default="{}", help="run metadata (a JSON object)")
+    p.add_argument("--live-port", type=int, help="also serve the recording live to Foxglove on "
+                                                  "127.0.0.1:PORT (cpsnav.record.live)")
     args = p.parse_args(argv)
     from cpsnav.config import ScenarioConfig
     from cpsnav.record.recorder import Recorder
@@ -428,5 +430,5 @@ def main(argv: list[str] | None = None) -> int:
     os.nice(NICE)
     config = ScenarioConfig.model_validate_json(args.config.read_text())
     meta = json.loads(args.meta)
-    recorder = Recorder(args.out, config, meta)
+    recorder = Recorder(args.out, config, meta, args.live_port)
     return serve(recorder, config, meta, sys.stdin.buffer.raw, sys.stdout.buffer)

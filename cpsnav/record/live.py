@@ -1,0 +1,127 @@
+"""The live view (ours): the recording served to Foxglove over its WebSocket protocol.
+
+`LiveServer(port)` is a foxglove-sdk WebSocket server on 127.0.0.1:port with a context of
+its own (nothing else of the process logs into it); `LiveOut(out, server)` is run.mcap's
+writer (cpsnav.record.mcap_out.McapOut) that also logs every message it writes on the live
+channel of its topic: the same topic, schema (name, jsonschema), `json` encoding, bytes and
+log time (simulated time) as in run.mcap, so a layout works on both. The obstacles (/scene)
+are written once, at t = 0: a client that subscribes later is sent them again. Logging never
+waits for a client: the server queues at most `BACKLOG` messages per client and drops the
+oldest, so a slow or absent client changes neither the run nor its recording.
+foxglove-sdk is an optional dependency (the `live` extra); `check_available()` says when it
+is missing. Clients speak the subprotocol foxglove.sdk.v1 (foxglove-sdk 0.30).
+"""
+
+import json
+import socket
+from typing import Any
+
+from cpsnav.errors import ConfigError
+from cpsnav.record.mcap_out import SCHEMAS, McapOut, fate_data
+
+HOST = "127.0.0.1"
+DEFAULT_PORT = 8765
+LAYOUT = "configs/foxglove/cpsnav.json"  # the Foxglove layout for these topics (in the repo)
+BACKLOG = 1024  # messages queued per client (foxglove-sdk's default); the oldest go first
+LATCHED = ("/scene",)  # topics written once: sent again to each client that subscribes
+
+
+def url(port: int) -> str:
+    return f"ws://{HOST}:{port}"
+
+
+def check_available(port: int) -> None:
+    """ConfigError if foxglove-sdk is missing or HOST:port is taken (before a run starts)."""
+    try:
+        import foxglove  # noqa: F401
+    except ImportError as e:
+        raise ConfigError("--live needs the foxglove-sdk package: "
+                          "pip install -e '.[live]'") from e
+    with socket.socket() as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the server binds
+        try:
+            probe.bind((HOST, port))
+        except OSError as e:
+            raise ConfigError(f"--live-port {port}: {HOST}:{port} is not free ({e.strerror})") \
+                from e
+
+
+class LiveServer:
+    """A Foxglove WebSocket server on HOST:port; `stop()` closes it and frees the port."""
+
+    def __init__(self, port: int):
+        import foxglove
+        from foxglove.websocket import ServerListener
+
+        self._foxglove = foxglove
+        self._context = foxglove.Context()
+        self._latched: dict[int, tuple[Any, int, bytes]] = {}  # channel id -> last message
+
+        latched = self._latched
+
+        class _Resend(ServerListener):
+            def on_subscribe(self, client, channel) -> None:
+                last = latched.get(channel.id)
+                if last is not None:  # logged from the callback: the new client receives it
+                    live, t_ns, data = last
+                    live.log(data, log_time=t_ns)
+
+        self._server = foxglove.start_server(name="cpsnav", host=HOST, port=port,
+                                             context=self._context, server_listener=_Resend(),
+                                             message_backlog_size=BACKLOG)
+
+    @property
+    def port(self) -> int:
+        return self._server.port
+
+    def channel(self, topic: str, schema: str):
+        """A new live channel of `topic`: `json` messages of the jsonschema named `schema`."""
+        data = json.dumps(SCHEMAS[schema], separators=(",", ":")).encode()
+        return self._foxglove.Channel(
+            topic, message_encoding="json", context=self._context,
+            schema=self._foxglove.Schema(name=schema, encoding="jsonschema", data=data))
+
+    def log(self, channel, t_ns: int, data: bytes, latched: bool = False) -> None:
+        if latched:
+            self._latched[channel.id()] = (channel, t_ns, data)
+        channel.log(data, log_time=t_ns)
+
+    def stop(self) -> None:
+        self._server.stop()
+
+
+class LiveOut:
+    """McapOut's interface: run.mcap written by `out`, every message also served by `server`
+    on its topic; `close()` completes the file and stops the server."""
+
+    def __init__(self, out: McapOut, server: LiveServer):
+        self._out, self._server = out, server
+        self._live: dict[int, Any] = {}  # run.mcap channel id -> live channel
+        self._latched: set[int] = set()
+
+    def channel(self, topic: str, schema: str) -> int:
+        cid = self._out.channel(topic, schema)
+        if cid not in self._live:
+            self._live[cid] = self._server.channel(topic, schema)
+            if topic in LATCHED:
+                self._latched.add(cid)
+        return cid
+
+    def write(self, channel: int, t_ns: int, data: bytes, sequence: int = 0) -> None:
+        self._out.write(channel, t_ns, data, sequence)
+        self._server.log(self._live[channel], t_ns, data, channel in self._latched)
+
+    def write_fate(self, channel: int, t_ns: int, record, text: str, sequence: int) -> None:
+        self.write(channel, t_ns, fate_data(record, text), sequence)
+
+    def metadata(self, name: str, data: dict[str, str]) -> None:
+        self._out.metadata(name, data)
+
+    def flush(self) -> None:
+        self._out.flush()
+
+    def close(self) -> None:
+        try:
+            self._out.close()
+        finally:
+            self._server.stop()
