@@ -1,5 +1,5 @@
-"""The recorder process: `python -m agents.recorder --out DIR --config FILE [--meta JSON]`,
-started and fed by the launcher (see cpsnav.record.recorder_process)."""
+"""The recorder process: `python -m agents.recorder --out DIR --config FILE [--meta JSON]
+[--live-port N]`, started and fed by the launcher (see cpsnav.record.recorder_process)."""
 
 import sys
 

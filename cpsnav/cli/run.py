@@ -3,7 +3,8 @@
 Everything is validated before anything starts: a config error, a malformed --expect, a
 path no summary has or an --out that holds a run (without --overwrite) exits with status 2
 and names the file, the field path and the value (or the folder and the flag); a run that
-does not complete, or whose expectations fail (a table says which), exits 1.
+does not complete, or whose expectations fail (a table says which), exits 1. `--live` or
+`--live-port N` also serve the run to Foxglove on 127.0.0.1 (cpsnav.record.live).
 """
 
 import argparse

@@ -14,6 +14,7 @@ is missing. Clients speak the subprotocol foxglove.sdk.v1 (foxglove-sdk 0.30).
 
 import json
 import socket
+import threading
 from typing import Any
 
 from cpsnav.errors import ConfigError
@@ -23,6 +24,7 @@ HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
 LAYOUT = "configs/foxglove/cpsnav.json"  # the Foxglove layout for these topics (in the repo)
 BACKLOG = 1024  # messages queued per client (foxglove-sdk's default); the oldest go first
+STOP_WAIT_S = 1.0  # how long stop() waits for the clients' connections to close
 LATCHED = ("/scene",)  # topics written once: sent again to each client that subscribes
 
 
@@ -87,7 +89,13 @@ class LiveServer:
         channel.log(data, log_time=t_ns)
 
     def stop(self) -> None:
-        self._server.stop()
+        """Close the listener (the port is free at once) and the clients' connections. The
+        SDK's stop waits until each client has taken what was queued for it, which a client
+        that does not read never does (measured: about 50 s): it is waited for at most
+        STOP_WAIT_S, and such a connection is left to end with the client or the process."""
+        stopper = threading.Thread(target=self._server.stop, name="live-stop", daemon=True)
+        stopper.start()
+        stopper.join(STOP_WAIT_S)
 
 
 class LiveOut:

@@ -3,7 +3,8 @@
 `RecorderProcess(command, out_dir, config_path, meta)` starts the recorder process (the
 launcher's `command`: `python -m agents.recorder`, whose body is `main` here) and is a
 Sink with the Recorder's `status()`, `flush()` and `finish()`; the process runs the
-Recorder (cpsnav.record.recorder) on what it receives:
+Recorder (cpsnav.record.recorder) on what it receives (with `--live-port N` it also serves
+the recording live to Foxglove, cpsnav.record.live):
 - Sink calls (realtime: the hub's relay makes them) only queue: a writer thread ships them
   in batches down the process's stdin (pickle protocol 5, payloads as out-of-band buffers,
   so a depth frame is written once, never re-encoded);
