@@ -25,6 +25,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/shim_overhead.py
 	$(PY) benchmarks/graph_speed.py
 	$(PY) benchmarks/sweep_speed.py
+	$(PY) benchmarks/live_overhead.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
