@@ -24,6 +24,7 @@ from mcap.reader import make_reader
 
 import cpsnav
 from cpsnav.record import foxglove_layout, live
+from cpsnav.record.recorder import live_topics
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "paper" / "fig20_burst_loss.yaml"
@@ -81,6 +82,7 @@ async def _session(port: int, proc: subprocess.Popen, topics, read: bool) -> dic
     channels: dict[str, dict] = {}
     by_sub: dict[int, str] = {}
     received: list[tuple[str, int, bytes]] = []
+    said: list[dict] = []  # the server's other text messages (status: errors, warnings)
     info = json.loads(await ws.recv())
     assert info["op"] == "serverInfo" and info["name"] == "cpsnav"
     try:
@@ -92,7 +94,9 @@ async def _session(port: int, proc: subprocess.Popen, topics, read: bool) -> dic
             frame = await ws.recv()
             if isinstance(frame, str):
                 msg = json.loads(frame)
-                if msg["op"] == "advertise":
+                if msg["op"] != "advertise":
+                    said.append(msg)
+                else:
                     subs = []
                     for ch in msg["channels"]:
                         channels[ch["topic"]] = ch
@@ -107,7 +111,8 @@ async def _session(port: int, proc: subprocess.Popen, topics, read: bool) -> dic
             received.append((by_sub[sub], t_ns, bytes(frame[13:])))
     except websockets.ConnectionClosed:
         pass  # the run ended: its server stopped
-    return {"channels": channels, "received": received, "subscribed": set(by_sub.values())}
+    return {"channels": channels, "received": received, "subscribed": set(by_sub.values()),
+            "said": said}
 
 
 def client(port: int, proc: subprocess.Popen, topics=WATCHED, read: bool = True) -> dict:
@@ -154,13 +159,17 @@ def test_realtime_live_view_serves_run_mcap(tmp_path: Path) -> None:
     advertised = {topic: {k: ch[k] for k in ("encoding", "schemaName", "schemaEncoding",
                                              "schema")}
                   for topic, ch in got["channels"].items()}
-    assert advertised == channels  # every topic of run.mcap, with its schema
+    # from the start: every topic the run can record (a collision's /plant/event too)
+    topics = live_topics(cpsnav.load_scenario(CONFIG))
+    assert {t: ch["schemaName"] for t, ch in advertised.items()} == topics
+    assert {t: advertised[t] for t in channels} == channels  # run.mcap's topics and schemas
+    assert set(channels) < set(topics) and "/plant/event" not in channels
     assert got["subscribed"] == set(WATCHED)
     counts = {topic: 0 for topic in WATCHED}
     for topic, t_ns, data in got["received"]:
         assert data in messages[topic].get(t_ns, []), (topic, t_ns)
         counts[topic] += 1
-    assert all(counts.values()), counts
+    assert all(counts.values()), (counts, got["said"])
     # decoded: the last pose received is the MCAP's at that time; a depth frame's pixels
     topic, t_ns, data = [r for r in got["received"] if r[0] == "/plant/pose"][-1]
     pose = json.loads(data)
@@ -192,7 +201,7 @@ def test_live_changes_nothing_and_stops_with_the_run(tmp_path: Path) -> None:
     finally:
         code, out, err = finish(proc, 180)
     assert code == 0, err
-    assert set(WATCHED) <= got["subscribed"] <= set(mcap_content(tmp_path / "slow" / "run.mcap")[0])
+    assert got["subscribed"] == set(live_topics(config))  # every channel, from the start
     assert got["received"], "the slow client got nothing at all"
     slow = json.loads((tmp_path / "slow" / "summary.json").read_text())
     assert plain.completed and absent.completed and slow["status"] == "completed"
@@ -217,7 +226,7 @@ asyncio.run(main())
 
 def test_stop_does_not_wait_for_a_client_that_does_not_read() -> None:
     """foxglove-sdk's own stop waits about 50 s for such a client; ours frees the port."""
-    server = live.LiveServer(free_port())
+    server = live.LiveServer(free_port(), {})
     port = server.port
     client = subprocess.Popen([sys.executable, "-c", SLOW_CLIENT, live.url(port), SUBPROTOCOL],
                               stdout=subprocess.PIPE, text=True)

@@ -1,15 +1,19 @@
 """The live view (ours): the recording served to Foxglove over its WebSocket protocol.
 
-`LiveServer(port)` is a foxglove-sdk WebSocket server on 127.0.0.1:port with a context of
-its own (nothing else of the process logs into it); `LiveOut(out, server)` is run.mcap's
-writer (cpsnav.record.mcap_out.McapOut) that also logs every message it writes on the live
-channel of its topic: the same topic, schema (name, jsonschema), `json` encoding, bytes and
-log time (simulated time) as in run.mcap, so a layout works on both. The obstacles (/scene)
-are written once, at t = 0: a client that subscribes later is sent them again. Logging never
-waits for a client: the server queues at most `BACKLOG` messages per client and drops the
-oldest, so a slow or absent client changes neither the run nor its recording.
-foxglove-sdk is an optional dependency (the `live` extra); `check_available()` says when it
-is missing. Clients speak the subprotocol foxglove.sdk.v1 (foxglove-sdk 0.30).
+`LiveServer(port, topics)` is a foxglove-sdk WebSocket server on 127.0.0.1:port with a
+context of its own (nothing else of the process logs into it) and the channels of `topics`
+(topic -> schema name) made before it starts; `LiveOut(out, server, latched)` is
+run.mcap's writer (cpsnav.record.mcap_out.McapOut) that also logs every message it writes on
+the live channel of its topic: the same topic, schema (name, jsonschema), `json` encoding,
+bytes and log time (simulated time) as in run.mcap, so a layout works on both. A latched
+topic's last message (the recorder's /scene, written once at t = 0) is sent again to each
+client that subscribes. Logging never waits on a client's connection: the server queues at
+most `BACKLOG` messages per client and drops the oldest, so a slow or absent client changes
+neither the run nor its recording (a log call that a client takes copies the message into
+its queue: about 200 us for a depth image, benchmarks/live_overhead.py); `stop()` waits at
+most STOP_WAIT_S for the clients. foxglove-sdk is an optional dependency (the `live` extra);
+`check_available()` says when it is missing. Clients speak the subprotocol foxglove.sdk.v1
+(foxglove-sdk 0.30).
 """
 
 import json
@@ -25,7 +29,6 @@ DEFAULT_PORT = 8765
 LAYOUT = "configs/foxglove/cpsnav.json"  # the Foxglove layout for these topics (in the repo)
 BACKLOG = 1024  # messages queued per client (foxglove-sdk's default); the oldest go first
 STOP_WAIT_S = 1.0  # how long stop() waits for the clients' connections to close
-LATCHED = ("/scene",)  # topics written once: sent again to each client that subscribes
 
 
 def url(port: int) -> str:
@@ -51,13 +54,15 @@ def check_available(port: int) -> None:
 class LiveServer:
     """A Foxglove WebSocket server on HOST:port; `stop()` closes it and frees the port."""
 
-    def __init__(self, port: int):
+    def __init__(self, port: int, topics: dict[str, str]):
         import foxglove
         from foxglove.websocket import ServerListener
 
         self._foxglove = foxglove
         self._context = foxglove.Context()
         self._latched: dict[int, tuple[Any, int, bytes]] = {}  # channel id -> last message
+        self._channels = {topic: self._new_channel(topic, schema)
+                          for topic, schema in topics.items()}
 
         latched = self._latched
 
@@ -68,16 +73,26 @@ class LiveServer:
                     live, t_ns, data = last
                     live.log(data, log_time=t_ns)
 
-        self._server = foxglove.start_server(name="cpsnav", host=HOST, port=port,
-                                             context=self._context, server_listener=_Resend(),
-                                             message_backlog_size=BACKLOG)
+        try:
+            self._server = foxglove.start_server(
+                name="cpsnav", host=HOST, port=port, context=self._context,
+                server_listener=_Resend(), message_backlog_size=BACKLOG)
+        except RuntimeError as e:  # e.g. taken since check_available
+            raise ConfigError(f"--live-port {port}: {e}") from e
 
     @property
     def port(self) -> int:
         return self._server.port
 
     def channel(self, topic: str, schema: str):
-        """A new live channel of `topic`: `json` messages of the jsonschema named `schema`."""
+        """The live channel of `topic` (made now if it was not made at the start)."""
+        channel = self._channels.get(topic)
+        if channel is None or channel.schema_name() != schema:
+            channel = self._channels[topic] = self._new_channel(topic, schema)
+        return channel
+
+    def _new_channel(self, topic: str, schema: str):
+        """A live channel of `topic`: `json` messages of the jsonschema named `schema`."""
         data = json.dumps(SCHEMAS[schema], separators=(",", ":")).encode()
         return self._foxglove.Channel(
             topic, message_encoding="json", context=self._context,
@@ -100,10 +115,11 @@ class LiveServer:
 
 class LiveOut:
     """McapOut's interface: run.mcap written by `out`, every message also served by `server`
-    on its topic; `close()` completes the file and stops the server."""
+    on its topic (the last one of each `latched` topic sent again to each client that
+    subscribes); `close()` completes the file and stops the server."""
 
-    def __init__(self, out: McapOut, server: LiveServer):
-        self._out, self._server = out, server
+    def __init__(self, out: McapOut, server: LiveServer, latched: frozenset[str] = frozenset()):
+        self._out, self._server, self._latched_topics = out, server, latched
         self._live: dict[int, Any] = {}  # run.mcap channel id -> live channel
         self._latched: set[int] = set()
 
@@ -111,7 +127,7 @@ class LiveOut:
         cid = self._out.channel(topic, schema)
         if cid not in self._live:
             self._live[cid] = self._server.channel(topic, schema)
-            if topic in LATCHED:
+            if topic in self._latched_topics:
                 self._latched.add(cid)
         return cid
 

@@ -11,9 +11,9 @@ Topics: /<node>/<port> for every emit (so /sensor/frame holds the depth images, 
 /monitor/signals and /monitor/holds the monitor's samples and loss holds), /<node>/<port>/pose
 beside each Reference topic (ours: its reference (24) as a foxglove.PoseInFrame, for the 3D
 view), /channel/fates (the FateRecords of the edges with a channel), /scene (the obstacles,
-once at t = 0). An ideal edge
-(`channel: null`) delivers every message at once, so its fates say nothing the emits do not:
-they are counted (summary.json links) and hashed like every fate, but not written to run.mcap.
+once at t = 0). An ideal edge (`channel: null`) delivers every message at once, so its fates
+say nothing the emits do not: they are counted (summary.json links) and hashed like every
+fate, but not written to run.mcap.
 Depth frames are hashed in full but recorded every depth_every_n-th (by the emit's seq), scaled
 by depth_scale. The file is flushed (the chunk in progress closed and written) when flush_s of
 wall time has passed at an emit, fate or status() call, and by `flush()`: a kill -9 loses at
@@ -31,6 +31,7 @@ from channel.records import FateRecord
 from cpsnav.atomic import write_json_atomic
 from cpsnav.config import ScenarioConfig
 from cpsnav.messages import DepthFrame, Message, Pose, Reference, encode
+from cpsnav.nodes import resolve_graph
 from cpsnav.record import live, mcap_out
 from cpsnav.record.hashing import ContentHash
 from cpsnav.record.summary import SummaryBuilder, check_timing
@@ -54,7 +55,26 @@ _FOXGLOVE_SCHEMA = {Pose: "foxglove.PoseInFrame", DepthFrame: "foxglove.RawImage
 
 def _schema(msg: Message) -> str:
     """The schema name of the channel that records messages like `msg`."""
-    return _FOXGLOVE_SCHEMA.get(type(msg)) or f"cpsnav.{type(msg).__name__}"
+    return _schema_of(type(msg))
+
+
+def _schema_of(cls: type) -> str:
+    return _FOXGLOVE_SCHEMA.get(cls) or f"cpsnav.{cls.__name__}"
+
+
+def live_topics(config: ScenarioConfig) -> dict[str, str]:
+    """Every topic a run of `config` can record, with its schema name: the live server
+    advertises them all from its start (a channel added while a client connects can be
+    refused to it: foxglove-sdk 0.30 answers its subscription "Unknown channel ID")."""
+    topics = {SCENE_TOPIC: "foxglove.SceneUpdate"}
+    for name, node in resolve_graph(config).nodes.items():
+        for port, cls in node.spec.outputs.items():
+            topics[f"/{name}/{port}"] = _schema_of(cls)
+            if cls is Reference:
+                topics[f"/{name}/{port}/pose"] = "foxglove.PoseInFrame"
+    if any(e.channel is not None for e in config.graph.edges):
+        topics[FATES_TOPIC] = mcap_out.FATE_SCHEMA
+    return {topic: schema for topic, schema in topics.items() if schema in mcap_out.SCHEMAS}
 
 
 class Recorder:
@@ -70,14 +90,14 @@ class Recorder:
         self._lock = threading.Lock()
         self._hash = ContentHash()
         self._summary = SummaryBuilder()
-        server = None if live_port is None else live.LiveServer(live_port)  # a taken port first
+        server = None if live_port is None else live.LiveServer(live_port, live_topics(config))
         try:
             out = mcap_out.McapOut(open(self.mcap_path, "wb"))
         except BaseException:
             if server is not None:
                 server.stop()
             raise
-        self._out = out if server is None else live.LiveOut(out, server)
+        self._out = out if server is None else live.LiveOut(out, server, frozenset({SCENE_TOPIC}))
         self._channels: dict[tuple[str, str], int] = {}  # (node, port) -> channel id
         self._poses: dict[tuple[str, str], int] = {}  # (node, port) of a Reference -> its pose's
         self._fates = 0
