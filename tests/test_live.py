@@ -23,7 +23,7 @@ import websockets
 from mcap.reader import make_reader
 
 import cpsnav
-from cpsnav.record import foxglove_layout, live
+from cpsnav.record import foxglove_layout, live, mcap_out
 from cpsnav.record.recorder import live_topics
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -207,6 +207,34 @@ def test_live_changes_nothing_and_stops_with_the_run(tmp_path: Path) -> None:
     assert plain.completed and absent.completed and slow["status"] == "completed"
     assert absent.content_hash == slow["content_hash"] == plain.content_hash
     assert_port_released(port)
+
+
+async def _first_message(port: int, topic: str) -> tuple[int, bytes]:
+    async with websockets.connect(live.url(port), subprotocols=[SUBPROTOCOL], proxy=None,
+                                  open_timeout=5) as ws:
+        await ws.recv()  # serverInfo
+        [channel] = [c for c in json.loads(await ws.recv())["channels"] if c["topic"] == topic]
+        await ws.send(json.dumps({"op": "subscribe",
+                                  "subscriptions": [{"id": 1, "channelId": channel["id"]}]}))
+        frame = await asyncio.wait_for(ws.recv(), 10)
+        return struct.unpack_from("<Q", frame, 5)[0], bytes(frame[13:])
+
+
+def test_a_client_that_comes_later_gets_the_obstacles(tmp_path: Path) -> None:
+    """/scene is written once, at t = 0; a client subscribing afterwards is sent it again."""
+    config = cpsnav.load_scenario(CONFIG)
+    server = live.LiveServer(free_port(), live_topics(config))
+    out = live.LiveOut(mcap_out.McapOut(open(tmp_path / "run.mcap", "wb")), server,
+                       frozenset({"/scene"}))
+    scene = mcap_out.to_json(mcap_out.scene_update(config.world))
+    try:
+        out.write(out.channel("/scene", "foxglove.SceneUpdate"), 0, scene)
+        pose = out.channel("/plant/pose", "foxglove.PoseInFrame")
+        out.write(pose, 10_000_000, b"{}")
+        assert asyncio.run(_first_message(server.port, "/scene")) == (0, scene)
+        assert asyncio.run(_first_message(server.port, "/scene")) == (0, scene)  # each client
+    finally:
+        out.close()
 
 
 SLOW_CLIENT = """
