@@ -205,10 +205,12 @@ def launch(monkeypatch):
     `result`."""
     stub = types.ModuleType("cpsnav.launch")
     stub.calls = []
+    stub.live_ports = []
     stub.result = {}
 
-    def run(config, out_dir, status=True, overwrite=False):
+    def run(config, out_dir, status=True, overwrite=False, live_port=None):
         stub.calls.append((config, out_dir))
+        stub.live_ports.append(live_port)
         return {**SUMMARY, **stub.result}
 
     stub.run = run
@@ -237,6 +239,12 @@ def test_run_with_a_bad_file_exits_2(tmp_path, capsys, launch):
     assert main(["run", str(bad)]) == 2
     assert launch.calls == []
     assert f"{bad}: graph.edges[1].to: " in capsys.readouterr().err
+
+
+def test_run_passes_the_live_port(tmp_path, launch):
+    for flags in ([], ["--live"], ["--live-port", "9001"]):
+        assert main(["run", str(FIG20), "--out", str(tmp_path), *flags]) == 0
+    assert launch.live_ports == [None, 8765, 9001]
 
 
 def test_run_passes_the_overridden_config(tmp_path, capsys, launch):
