@@ -145,7 +145,7 @@ def assert_port_released(port: int) -> None:
 
 def test_realtime_live_view_serves_run_mcap(tmp_path: Path) -> None:
     """A realtime run in process: a client connected during the run gets the MCAP's topics,
-    schemas, bytes and log times, and the obstacles although it came after t = 0."""
+    schemas, bytes and log times, decoded: poses, depth images, the obstacles."""
     port = free_port()
     proc = start_run(tmp_path / "run", port, "--transport", "inproc", "--mode", "realtime",
                      "--duration", "6")
