@@ -9,7 +9,7 @@ OUT ?= out
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev,dask,deploy]'
+	$(PY) -m pip install -q -e '.[dev,dask,deploy,live]'
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -25,6 +25,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/shim_overhead.py
 	$(PY) benchmarks/graph_speed.py
 	$(PY) benchmarks/sweep_speed.py
+	$(PY) benchmarks/live_overhead.py
 
 # the image, offline on a debootstrap base if need be (docker/README.md); dockerd is started
 # when none answers and stopped afterwards. `make test` runs the docker tests too.

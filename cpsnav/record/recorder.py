@@ -4,15 +4,18 @@ State: the open DIR/run.mcap, the content hash, the summary builder, per-topic c
 Inputs: every emit (node, port, t_ns, seq, msg, payload) and every edge decision.
 Outputs: DIR/run.mcap (all topics, fates, monitor signals, the scene, run metadata; log time =
 simulated time), DIR/summary.json at `finish`, `content_hash`, `status()`.
-Parameters: config.recording (depth_every_n, depth_scale, flush_s).
+Parameters: config.recording (depth_every_n, depth_scale, flush_s); `live_port`: also serve
+every message of run.mcap live to Foxglove on 127.0.0.1:live_port (cpsnav.record.live).
 
 Topics: /<node>/<port> for every emit (so /sensor/frame holds the depth images, and
-/monitor/signals and /monitor/holds the monitor's samples and loss holds), /channel/fates (the
-FateRecords of the edges with a channel), /scene (the obstacles, once at t = 0), /faults (the
-start and end of each of the scenario's faults, cpsnav.faults, written once the recorded
-stream has reached its time, so an aborted run lists only what happened). An ideal edge
-(`channel: null`) delivers every message at once, so its fates say nothing the emits do not:
-they are counted (summary.json links) and hashed like every fate, but not written to run.mcap.
+/monitor/signals and /monitor/holds the monitor's samples and loss holds), /<node>/<port>/pose
+beside each Reference topic (ours: its reference (24) as a foxglove.PoseInFrame, for the 3D
+view), /channel/fates (the FateRecords of the edges with a channel), /scene (the obstacles,
+once at t = 0), /faults (the start and end of each of the scenario's faults, cpsnav.faults,
+written once the recorded stream has reached its time, so an aborted run lists only what
+happened). An ideal edge (`channel: null`) delivers every message at once, so its fates
+say nothing the emits do not: they are counted (summary.json links) and hashed like every
+fate, but not written to run.mcap.
 Depth frames are hashed in full but recorded every depth_every_n-th (by the emit's seq), scaled
 by depth_scale. The file is flushed (the chunk in progress closed and written) when flush_s of
 wall time has passed at an emit, fate or status() call, and by `flush()`: a kill -9 loses at
@@ -30,8 +33,9 @@ from channel.records import FateRecord
 from cpsnav.atomic import write_json_atomic
 from cpsnav.config import ScenarioConfig
 from cpsnav.faults import events
-from cpsnav.messages import DepthFrame, Message, Pose, encode
-from cpsnav.record import mcap_out
+from cpsnav.messages import DepthFrame, Message, Pose, Reference, encode
+from cpsnav.nodes import resolve_graph
+from cpsnav.record import live, mcap_out
 from cpsnav.record.hashing import ContentHash
 from cpsnav.record.summary import SummaryBuilder, check_timing
 from cpsnav.versions import HASHED, versions
@@ -55,13 +59,35 @@ _FOXGLOVE_SCHEMA = {Pose: "foxglove.PoseInFrame", DepthFrame: "foxglove.RawImage
 
 def _schema(msg: Message) -> str:
     """The schema name of the channel that records messages like `msg`."""
-    return _FOXGLOVE_SCHEMA.get(type(msg)) or f"cpsnav.{type(msg).__name__}"
+    return _schema_of(type(msg))
+
+
+def _schema_of(cls: type) -> str:
+    return _FOXGLOVE_SCHEMA.get(cls) or f"cpsnav.{cls.__name__}"
+
+
+def live_topics(config: ScenarioConfig) -> dict[str, str]:
+    """Every topic a run of `config` can record, with its schema name: the live server
+    advertises them all from its start (a channel added while a client connects can be
+    refused to it: foxglove-sdk 0.30 answers its subscription "Unknown channel ID")."""
+    topics = {SCENE_TOPIC: "foxglove.SceneUpdate"}
+    for name, node in resolve_graph(config).nodes.items():
+        for port, cls in node.spec.outputs.items():
+            topics[f"/{name}/{port}"] = _schema_of(cls)
+            if cls is Reference:
+                topics[f"/{name}/{port}/pose"] = "foxglove.PoseInFrame"
+    if any(e.channel is not None for e in config.graph.edges):
+        topics[FATES_TOPIC] = mcap_out.FATE_SCHEMA
+    if config.faults:
+        topics[FAULTS_TOPIC] = mcap_out.FAULT_SCHEMA
+    return {topic: schema for topic, schema in topics.items() if schema in mcap_out.SCHEMAS}
 
 
 class Recorder:
     """Records one run into `out_dir` (run.mcap now, summary.json at `finish`)."""
 
-    def __init__(self, out_dir: str | Path, config: ScenarioConfig, meta: dict[str, Any]):
+    def __init__(self, out_dir: str | Path, config: ScenarioConfig, meta: dict[str, Any],
+                 live_port: int | None = None):
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.config = config
@@ -70,8 +96,16 @@ class Recorder:
         self._lock = threading.Lock()
         self._hash = ContentHash()
         self._summary = SummaryBuilder()
-        self._out = mcap_out.McapOut(open(self.mcap_path, "wb"))
+        server = None if live_port is None else live.LiveServer(live_port, live_topics(config))
+        try:
+            out = mcap_out.McapOut(open(self.mcap_path, "wb"))
+        except BaseException:
+            if server is not None:
+                server.stop()
+            raise
+        self._out = out if server is None else live.LiveOut(out, server, frozenset({SCENE_TOPIC}))
         self._channels: dict[tuple[str, str], int] = {}  # (node, port) -> channel id
+        self._poses: dict[tuple[str, str], int] = {}  # (node, port) of a Reference -> its pose's
         self._fates = 0
         self._ideal = frozenset(e.label for e in config.graph.edges if e.channel is None)
         self._closed = False
@@ -182,6 +216,12 @@ class Recorder:
         else:
             data = mcap_out.message_data(msg)
         self._out.write(self._channel(node, port, msg), t_ns, data, seq)
+        if isinstance(msg, Reference):
+            pose = self._poses.get((node, port))
+            if pose is None:
+                pose = self._out.channel(f"/{node}/{port}/pose", "foxglove.PoseInFrame")
+                self._poses[(node, port)] = pose
+            self._out.write(pose, t_ns, mcap_out.to_json(mcap_out.reference_pose(t_ns, msg)), seq)
 
     def _record_faults(self, t_ns: int) -> None:
         """Write the fault events up to t_ns on /faults."""

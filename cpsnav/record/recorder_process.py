@@ -3,7 +3,8 @@
 `RecorderProcess(command, out_dir, config_path, meta)` starts the recorder process (the
 launcher's `command`: `python -m agents.recorder`, whose body is `main` here) and is a
 Sink with the Recorder's `status()`, `flush()` and `finish()`; the process runs the
-Recorder (cpsnav.record.recorder) on what it receives:
+Recorder (cpsnav.record.recorder) on what it receives (with `--live-port N` it also serves
+the recording live to Foxglove, cpsnav.record.live):
 - Sink calls (realtime: the hub's relay makes them) only queue: a writer thread ships them
   in batches down the process's stdin (pickle protocol 5, payloads as out-of-band buffers,
   so a depth frame is written once, never re-encoded);
@@ -421,6 +422,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--config", required=True, type=Path, help="the resolved config (JSON)")
     p.add_argument("--meta", default="{}", help="run metadata (a JSON object)")
+    p.add_argument("--live-port", type=int, help="also serve the recording live to Foxglove on "
+                                                  "127.0.0.1:PORT (cpsnav.record.live)")
     args = p.parse_args(argv)
     from cpsnav.config import ScenarioConfig
     from cpsnav.record.recorder import Recorder
@@ -428,5 +431,5 @@ def main(argv: list[str] | None = None) -> int:
     os.nice(NICE)
     config = ScenarioConfig.model_validate_json(args.config.read_text())
     meta = json.loads(args.meta)
-    recorder = Recorder(args.out, config, meta)
+    recorder = Recorder(args.out, config, meta, args.live_port)
     return serve(recorder, config, meta, sys.stdin.buffer.raw, sys.stdout.buffer)
