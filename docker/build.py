@@ -66,12 +66,12 @@ def log(line: str) -> None:
     print(f"[docker/build] {line}", file=sys.stderr, flush=True)
 
 
-def docker(*args: str, timeout: float | None = None, check: bool = True,
-           capture: bool = True) -> subprocess.CompletedProcess[str]:
-    """`docker ARGS`; BuildError with its output when it fails and `check`."""
+def docker(*args: str, timeout: float | None = None,
+           check: bool = True) -> subprocess.CompletedProcess[str]:
+    """`docker ARGS`, output captured; BuildError with its output when it fails and `check`."""
     try:
         done = subprocess.run(["docker", *args], text=True, timeout=timeout,
-                              capture_output=capture, check=False)
+                              capture_output=True, check=False)
     except FileNotFoundError as e:
         raise BuildError("no `docker` command: install Debian's docker.io "
                          "(apt-get install docker.io)") from e
