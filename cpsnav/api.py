@@ -40,19 +40,27 @@ def default_out(config: ScenarioConfig) -> Path:
 def run(config: ScenarioConfig, out: str | os.PathLike | None = None, *,
         seed: int | None = None, transport: Literal["zenoh", "inproc"] | None = None,
         mode: Literal["lockstep", "realtime"] | None = None, duration: float | None = None,
+        record: Literal["full", "summary", "none"] | None = None,
         status: bool = False, overwrite: bool = False) -> Summary:
-    """Run `config` (with the run fields given replaced) into `out` (default_out if None);
-    the run's Summary. `status`: draw the live status line on stderr. A folder that holds a
-    run is replaced, once the new run is written, only with `overwrite` (ConfigError before
-    the run otherwise)."""
+    """Run `config` (with the run fields given replaced, and `record` as
+    recording.mode) into `out` (default_out if None); the run's Summary. `record`: `full`
+    (config.json, run.mcap, summary.json), `summary` (no run.mcap) or `none` (nothing
+    written; `out` must be None). `status`: draw the live status line on stderr. A folder
+    that holds a run is replaced, once the new run is written, only with `overwrite`
+    (ConfigError before the run otherwise)."""
     from cpsnav import launch
 
     fields = {"seed": seed, "transport": transport, "mode": mode, "duration_s": duration}
     changes = {k: v for k, v in fields.items() if v is not None}
-    if changes:
+    if changes or record is not None:
         data = config.model_dump(by_alias=True)
         data["run"] = {**data["run"], **changes}
+        if record is not None:
+            data["recording"] = {**data["recording"], "mode": record}
         config = validate_scenario("<cpsnav.run arguments>", data)
-    out_dir = Path(out) if out is not None else default_out(config)
+    if config.recording.mode == "none":
+        out_dir = None if out is None else Path(out)  # launch.run refuses a folder
+    else:
+        out_dir = Path(out) if out is not None else default_out(config)
     return Summary.from_dict(launch.run(config, out_dir, status=status,
                                              overwrite=overwrite), out_dir)

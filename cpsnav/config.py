@@ -356,10 +356,20 @@ class MonitorConfig(Strict):
     eps_rel: NonNegFloat = 1e-6
 
 
-class RecordingConfig(Strict):
-    """What run.mcap keeps of the depth stream (every n-th frame, scaled) and how often the
-    writer flushes (bounds what a kill -9 loses)."""
+RECORD_MODES = ("full", "summary", "none")
 
+
+class RecordingConfig(Strict):
+    """What a run writes (`mode`), what run.mcap keeps of the depth stream (every n-th frame,
+    scaled) and how often the writer flushes (bounds what a kill -9 loses).
+
+    mode (ours): `full` writes config.json, run.mcap and summary.json; `summary` the same
+    but run.mcap (no frame is encoded for the file); `none` writes nothing: the summary is
+    only returned (cpsnav.run) or printed (`cpsnav run`). The summary and content hash are
+    the same in every mode: the hash and the summary are built from every emit and fate
+    whatever is written."""
+
+    mode: Literal["full", "summary", "none"] = "full"
     depth_every_n: Annotated[int, Field(ge=1)] = 6
     depth_scale: Annotated[float, Field(gt=0, le=1)] = 0.5
     flush_s: PositiveFloat = 1.0

@@ -6,7 +6,9 @@ summary.json out.
 config.run.mode. The resolved config goes to `<out_dir>/config.json` (any run can be replayed
 from it). The run is written into `<out_dir>.partial-<run id>` and renamed to out_dir once its
 summary is written; an out_dir that holds a run is replaced only with `overwrite`
-(cpsnav.rundir).
+(cpsnav.rundir). config.recording.mode `summary` leaves run.mcap out; `none` writes nothing:
+the run's files (config.json for the agents, logs, summary.json) live in a temporary folder
+that is removed at the end, and out_dir must be None.
 inproc: every node and the recorder in this process (cpsnav.runtime.inproc). zenoh: the
 recorder runs in its own process
 (`python -m agents.recorder`), and every node in one of its own (`python -m agents.node
@@ -17,15 +19,19 @@ the run with status "aborted" and an error naming the cause; what was recorded i
 live status line (~4 Hz, `\\r`) on stderr shows sim time, real-time factor, losses and the
 monitor's state.
 
-Measurements in the summary (wall clock, never hashed): zenoh runs add startup_s and
-recorder_cpu_s; zenoh lockstep bus_hop_ms and bus_hop_ms_by_link (one-way latency of each
-batch to each downstream agent), agent_busy_s and, with `probe`, raw_hop_ms(_by_link) and
-raw_hop_malformed_dropped; zenoh realtime link_latency_ms, step_timing_ms and
-control_period_jitter_ms; every run node_drops (what nodes dropped themselves, cpsnav.node).
+Measurements in the summary (wall clock, never hashed): every run step_time_s (each node's
+seconds inside its steps; lockstep) and process_usage (per process: cpu_s, max_rss_mb; the
+launcher's CPU counted from the run's start, an agent's and the recorder's over its life);
+zenoh runs add startup_s and recorder_cpu_s; zenoh lockstep bus_hop_ms and
+bus_hop_ms_by_link (one-way latency of each batch to each downstream agent), agent_busy_s
+and, with `probe`, raw_hop_ms(_by_link) and raw_hop_malformed_dropped; zenoh realtime
+link_latency_ms, step_timing_ms and control_period_jitter_ms; every run node_drops (what
+nodes dropped themselves, cpsnav.node).
 """
 
 import secrets
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -33,13 +39,14 @@ from typing import Any
 from cpsnav import rundir
 from cpsnav.atomic import write_bytes_atomic
 from cpsnav.config import ScenarioConfig
-from cpsnav.errors import Interrupted
+from cpsnav.errors import ConfigError, Interrupted
 from cpsnav.graph import Graph
 from cpsnav.nodes import node_factory
 from cpsnav.record import Recorder
 from cpsnav.record.recorder_process import RecorderProcess
 from cpsnav.runtime import signals
 from cpsnav.runtime.shm import SegmentLog
+from cpsnav.runtime.stats import cpu_s, process_usage
 
 STATUS_EVERY_S = 0.25
 LOG_EVERY_S = 2.0  # s, between plain status lines when stderr is not a terminal
@@ -106,18 +113,31 @@ class StatusLine:
             self.enabled = False
 
 
-def run(config: ScenarioConfig, out_dir: Path, status: bool = True,
+def run(config: ScenarioConfig, out_dir: Path | None, status: bool = True,
         probe: bool = False, overwrite: bool = False) -> dict[str, Any]:
     """Run the scenario; write run.mcap and summary.json into out_dir; return the summary.
     The run is written into a partial folder beside out_dir and moved into place once its
     summary is written (cpsnav.rundir); ConfigError before anything starts if out_dir holds
-    a run and `overwrite` is not given. `probe` (Zenoh, lockstep): the agents send a raw
+    a run and `overwrite` is not given, or if recording.mode is `none` and out_dir is given
+    (or not `none` and out_dir is None). `probe` (Zenoh, lockstep): the agents send a raw
     Zenoh probe before each batch, and the summary gives their one-way latency beside the
     bus hops' (benchmarks/graph_speed.py)."""
-    out_dir = Path(out_dir)
-    rundir.check_free(out_dir, overwrite)
     graph, factory = node_factory(config)
     run_id = secrets.token_hex(16)  # the key prefix cpsnav/<run id>: not guessable
+    if config.recording.mode == "none":
+        if out_dir is not None:
+            raise ConfigError(f"{out_dir}: recording.mode none writes nothing; give no "
+                              f"output folder")
+        with tempfile.TemporaryDirectory(prefix="cpsnav-run-") as scratch:
+            previous = signals.install()
+            try:
+                return _record(config, graph, factory, Path(scratch), run_id, status, probe)
+            finally:
+                signals.restore(previous)
+    if out_dir is None:
+        raise ConfigError(f"recording.mode {config.recording.mode} needs an output folder")
+    out_dir = Path(out_dir)
+    rundir.check_free(out_dir, overwrite)
     with rundir.Staging(out_dir, run_id) as stage:
         previous = signals.install()
         try:
@@ -143,6 +163,7 @@ def _record(config: ScenarioConfig, graph: Graph, factory, out_dir: Path, run_id
     timing: dict[str, Any] = {"mode": config.run.mode, "transport": config.run.transport,
                               "run_id": run_id}
     outcome = ("aborted", "did not start")
+    cpu_start = cpu_s()
     segments = None  # zenoh: the shared-memory segments its processes map
     try:
         if config.run.transport == "inproc":
@@ -162,6 +183,8 @@ def _record(config: ScenarioConfig, graph: Graph, factory, out_dir: Path, run_id
         line.close()
         timing.setdefault("sim_time_s", recorder.status().get("sim_time_s", 0.0))
         timing.setdefault("wall_time_s", time.monotonic() - line.start)
+        timing["process_usage"] = {**timing.get("process_usage", {}),
+                                   "launcher": process_usage(cpu_start)}
         summary = recorder.finish(outcome[0], outcome[1], timing)
         if segments is not None:  # every process of the run has stopped now
             segments.remove()
@@ -182,6 +205,7 @@ def _run_inproc(graph: Graph, factory, mode: str, recorder, line: StatusLine,
     timing["sim_time_s"] = result.sim_time_s
     timing["wall_time_s"] = result.wall_time_s
     timing["node_drops"] = result.node_drops
+    timing["step_time_s"] = result.step_time_s
     if result.traceback:
         sys.stderr.write(result.traceback)
     return result.status, result.error

@@ -13,6 +13,8 @@ from typing import Any
 from cpsnav import api
 from cpsnav.cli import out_folder
 from cpsnav.cli.config import add_set
+from cpsnav.config import RECORD_MODES
+from cpsnav.errors import ConfigError
 from cpsnav.record import expect
 
 RUN_FIELDS = ("seed", "mode", "transport", "duration_s")  # flags applied after every --set
@@ -32,7 +34,7 @@ def _monitor_line(mon: dict) -> str:
     return f"monitor: {_fmt(mon.get('loss_hold_count'))} loss holds; failed: {checks or '?'}"
 
 
-def format_summary(summary: dict, out_dir: Path) -> str:
+def format_summary(summary: dict, out_dir: Path | None) -> str:
     """The few lines `cpsnav run` prints at the end (missing fields show as `?`)."""
     mon = summary.get("monitor") or {}
     lines = [
@@ -50,7 +52,8 @@ def format_summary(summary: dict, out_dir: Path) -> str:
             f", late {_fmt(link.get('late'))})"
         )
     lines.append(f"content_hash {summary.get('content_hash')}")
-    lines.append(f"out {out_dir}")
+    lines.append(f"out {out_dir}" if out_dir is not None
+                 else "out: none (recording.mode none: nothing written)")
     return "\n".join(lines)
 
 
@@ -61,9 +64,15 @@ def _run(args: argparse.Namespace) -> int:
                                      if args.expect_file else ())]
     expectations = expect.parse_all(texts)
     expect.check(expectations, config)  # before anything starts: exit 2
-    out_dir = out_folder(args.out) if args.out else out_folder(str(api.default_out(config)),
-                                                                "output folder")
-    summary = api.run(config, out_dir, status=True, overwrite=args.overwrite)
+    record = args.record or config.recording.mode
+    if record == "none":
+        if args.out:
+            raise ConfigError(f"--out {args.out}: --record none writes nothing; give no --out")
+        out_dir = None
+    else:
+        out_dir = out_folder(args.out) if args.out else out_folder(
+            str(api.default_out(config)), "output folder")
+    summary = api.run(config, out_dir, record=record, status=True, overwrite=args.overwrite)
     print(format_summary(summary.data, out_dir))
     if not expectations:
         return 0 if summary.completed else 1
@@ -81,6 +90,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, metavar="S", dest="duration_s",
                    help="override run.duration_s")
     p.add_argument("--out", help="output folder (default: out/runs/<name>-seed<seed>)")
+    p.add_argument("--record", choices=RECORD_MODES,
+                   help="override recording.mode: full (config.json, run.mcap, summary.json; "
+                        "the default), summary (no run.mcap: no frame encoded for it), none "
+                        "(nothing written; the summary printed). The summary and content "
+                        "hash are the same in every mode")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the run already in the output folder (once the new run is "
                         "written; without it, an occupied folder exits 2)")

@@ -4,7 +4,9 @@ State: the open DIR/run.mcap, the content hash, the summary builder, per-topic c
 Inputs: every emit (node, port, t_ns, seq, msg, payload) and every edge decision.
 Outputs: DIR/run.mcap (all topics, fates, monitor signals, the scene, run metadata; log time =
 simulated time), DIR/summary.json at `finish`, `content_hash`, `status()`.
-Parameters: config.recording (depth_every_n, depth_scale, flush_s).
+Parameters: config.recording (mode, depth_every_n, depth_scale, flush_s). With mode `summary`
+or `none` no run.mcap is opened and nothing is encoded for it (the summary and content hash
+are built as in `full`); `none` is the launcher's business (it runs in a folder it removes).
 
 Topics: /<node>/<port> for every emit (so /sensor/frame holds the depth images, and
 /monitor/signals and /monitor/holds the monitor's samples and loss holds), /channel/fates (the
@@ -66,11 +68,19 @@ class Recorder:
         self._lock = threading.Lock()
         self._hash = ContentHash()
         self._summary = SummaryBuilder()
-        self._out = mcap_out.McapOut(open(self.mcap_path, "wb"))
         self._channels: dict[tuple[str, str], int] = {}  # (node, port) -> channel id
         self._fates = 0
         self._ideal = frozenset(e.label for e in config.graph.edges if e.channel is None)
         self._closed = False
+        self._out: mcap_out.McapOut | None = None  # run.mcap, in mode full only
+        self._last_flush = _clock()
+        if rec.mode == "full":
+            self._open(meta)
+
+    def _open(self, meta: dict[str, Any]) -> None:
+        """Open run.mcap with the run's metadata and the scene."""
+        config = self.config
+        self._out = mcap_out.McapOut(open(self.mcap_path, "wb"))
         self._out.metadata(RUN_METADATA, {
             "config": config.model_dump_json(by_alias=True),
             "seed": str(config.run.seed),
@@ -100,27 +110,28 @@ class Recorder:
             self._check_open()
             self._hash.add_emit(t_ns, node, port, seq, data)
             self._summary.add_emit(t_ns, msg)
-            self._record(node, port, t_ns, seq, msg)
-            self._maybe_flush()
+            if self._out is not None:
+                self._record(node, port, t_ns, seq, msg)
+                self._maybe_flush()
 
     def on_fate(self, edge: str, record: FateRecord) -> None:
         with self._lock:
             self._check_open()
             text = self._hash.add_fate(record)
             self._summary.add_fate(record)
-            if edge not in self._ideal:
+            if self._out is not None and edge not in self._ideal:
                 channel = self._out.channel(FATES_TOPIC, mcap_out.FATE_SCHEMA)
                 self._out.write_fate(channel, round(record.t_send * 1e9), record, text,
                                      self._fates)
                 self._fates += 1
-            self._maybe_flush()
+                self._maybe_flush()
 
     # --- live and final --------------------------------------------------------------------
 
     def status(self) -> dict[str, Any]:
         """Sim time, losses and monitor state so far (also flushes the file when due)."""
         with self._lock:
-            if not self._closed:
+            if not self._closed and self._out is not None:
                 self._maybe_flush()
             return self._summary.status()
 
@@ -128,7 +139,8 @@ class Recorder:
         """Write everything recorded so far to the file now."""
         with self._lock:
             self._check_open()
-            self._out.flush()
+            if self._out is not None:
+                self._out.flush()
             self._last_flush = _clock()
 
     @property
@@ -152,7 +164,8 @@ class Recorder:
                 summary = self._summary.build(self.config, status, error, timing,
                                               self._hash.hexdigest())
             finally:
-                self._out.close()  # a readable file whatever happens
+                if self._out is not None:
+                    self._out.close()  # a readable file whatever happens
                 self._hash.close()
                 self._closed = True
         write_json_atomic(self.summary_path, summary)

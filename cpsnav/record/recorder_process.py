@@ -45,6 +45,7 @@ from cpsnav.node import final_progress
 from cpsnav.runtime import inbound, wire
 from cpsnav.runtime.inbound import Drops
 from cpsnav.runtime.procs import SINGLE_THREADED, describe_exit
+from cpsnav.runtime.stats import process_usage
 
 STATUS_EVERY_S = 0.25
 NICE = 5  # the process's niceness increment: recording yields to the simulation
@@ -393,7 +394,9 @@ def serve(recorder, config, meta: dict[str, Any], inp, out) -> int:
                     _reply(out, {"flushed": call[1], "status": recorder.status()})
                 elif kind == "finish":
                     _, status, error, timing = call
-                    timing = {**timing, "recorder_cpu_s": time.process_time()}
+                    timing = {**timing, "recorder_cpu_s": time.process_time(),
+                              "process_usage": {**timing.get("process_usage", {}),
+                                                "recorder": process_usage()}}
                     if bus is not None and bus.stop_ns is not None:
                         timing["emits_after_stop"] = bus.after_stop
                     if bus is not None and bus.drops.counts:

@@ -17,7 +17,9 @@ liveliness token `<prefix>/alive/<name>` (ready).
   batch (a node no other node waits on reads the bulks). A `stop` carrying a stop time T (an
   interrupt) makes T the run's end: it runs its steps up to T, publishes its last bulk
   (also when it was already past T) and goes on as at the end. When it has run its last
-  step it publishes a report (the one-way latency of every batch it received, its compute time).
+  step it publishes a report (the one-way latency of every batch it received, its compute
+  time, the time inside the node's steps (perf_counter around each), its CPU seconds and
+  peak RSS).
 - `--probe` (lockstep, for benchmarks/graph_speed.py): before each batch the agent also puts
   a raw 8-byte stamp on the same session (cpsnav.runtime.wire PROBE), and its report gives
   the one-way latency of its upstream nodes' probes beside that of their batches.
@@ -39,6 +41,7 @@ import queue
 import signal
 import threading
 import time
+from time import perf_counter
 
 import numpy as np
 import zenoh
@@ -50,6 +53,7 @@ from cpsnav.node import NS_PER_S, Delivery, Node, NodeSpec, check_emit, drop_cou
 from cpsnav.runtime import inbound, wire
 from cpsnav.runtime.inbound import Drops, MessageCheck
 from cpsnav.runtime.peer import PeerSchedule
+from cpsnav.runtime.stats import process_usage
 from cpsnav.seeding import named_rng
 from cpsnav.zenoh_session import (
     TokenWatch,
@@ -111,6 +115,7 @@ class Agent:
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
         self.stop = threading.Event()
         self.seq = dict.fromkeys(spec.outputs, 0)
+        self.step_s = 0.0  # lockstep: seconds inside the node's steps
         block = zenoh.CongestionControl.BLOCK
         self.pubs = {
             leaf: session.declare_publisher(
@@ -229,7 +234,8 @@ class Agent:
             chunks, items, fates = bulk.take(sched.progress_ns)  # stopped ahead of the stop
             self._send("bulk", chunks, sched.progress_ns, items, fates)
         report = {"node": self.name, "steps": sched.next, "hop_ns": hops, "busy_ns": busy,
-                  "probe_ns": self.probe_ns, "probes_malformed": self.probes_malformed,
+                  "step_s": self.step_s, "usage": process_usage(), "probe_ns": self.probe_ns,
+                  "probes_malformed": self.probes_malformed,
                   "malformed_dropped": self.drops.counts, "node_drops": drop_counts(self.node)}
         self.pubs["report"].put(wire.encode_report(report), attachment=wire.ReportHeader().pack())
         while not self.stop.is_set():  # until stop: late batches of upstream nodes are ignored
@@ -273,7 +279,10 @@ class Agent:
         begin = time.monotonic_ns()
         items, chunks = [], []
         for t_ns, inbox in steps:
-            for e in self.node.step(t_ns, inbox, self.rng):
+            start = perf_counter()
+            emits = self.node.step(t_ns, inbox, self.rng)
+            self.step_s += perf_counter() - start
+            for e in emits:
                 check_emit(self.name, self.spec, e)
                 data = encode(e.msg)
                 seq = self.seq[e.port]

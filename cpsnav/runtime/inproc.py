@@ -1,15 +1,18 @@
 """The in-process bus: every node in this process, driven by the lockstep scheduler.
 
 State: the scheduler, one node and one generator per node (named_rng(seed, node name),
-created once and passed to every step), a per-(node, port) emit counter. Inputs: the
-scenario's Graph and a factory that builds each node by name. Outputs: every emit (checked
-against its node's declared outputs) and edge fate to the sink, a `RunOutcome`.
+created once and passed to every step), a per-(node, port) emit counter, each node's step
+time so far. Inputs: the scenario's Graph and a factory that builds each node by name.
+Outputs: every emit (checked against its node's declared outputs) and edge fate to the
+sink, a `RunOutcome`. The step time is the wall time inside `node.step` (perf_counter
+around each call: about 0.1 us a step, under 1 ms for the Fig. 20 run's 8 000 steps).
 """
 
 import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from time import perf_counter
 from typing import Literal
 
 from cpsnav.graph import Graph
@@ -26,7 +29,8 @@ _sleep = time.sleep
 @dataclass
 class RunOutcome:
     """How a run ended: status, error text (None when completed), times, steps per node,
-    what the nodes dropped themselves (cpsnav.node.node_drops)."""
+    the seconds each node spent in its steps, what the nodes dropped themselves
+    (cpsnav.node.node_drops)."""
 
     status: Literal["completed", "aborted"]
     error: str | None
@@ -35,6 +39,7 @@ class RunOutcome:
     steps: dict[str, int] = field(default_factory=dict)
     traceback: str | None = None
     node_drops: dict[str, dict[str, int]] = field(default_factory=dict)
+    step_time_s: dict[str, float] = field(default_factory=dict)
 
 
 class _Run:
@@ -48,6 +53,7 @@ class _Run:
         self.nodes: dict[str, Node] = {}
         self.rngs = {}
         self.seq: dict[tuple[str, str], int] = {}
+        self.step_s: dict[str, float] = {}
         self.where = "setup"
         self.next_progress_ns = PROGRESS_EVERY_NS
         self.reported_ns = -1
@@ -58,6 +64,7 @@ class _Run:
             self.where = f"building node {name}"
             self.nodes[name] = self.factory(name)
             self.rngs[name] = named_rng(self.graph.seed, name)
+            self.step_s[name] = 0.0
 
     def loop(self, start: float) -> None:
         sched = self.sched
@@ -79,15 +86,20 @@ class _Run:
         node, rng, sink = self.nodes[g.node], self.rngs[g.node], self.sink
         spec = self.graph.nodes[g.node].spec
         emitted: list[tuple[int, Emit]] = []
+        busy = 0.0
         for t_ns, inbox in zip(g.steps, g.deliveries, strict=True):
             self.where = f"node {g.node} at t={t_ns / NS_PER_S:.3f} s"
-            for e in node.step(t_ns, inbox, rng):
+            begin = perf_counter()
+            emits = node.step(t_ns, inbox, rng)
+            busy += perf_counter() - begin
+            for e in emits:
                 check_emit(g.node, spec, e)
                 key = (g.node, e.port)
                 seq = self.seq.get(key, 0)
                 self.seq[key] = seq + 1
                 sink.on_emit(g.node, e.port, t_ns, seq, e.msg, None)
                 emitted.append((t_ns, e))
+        self.step_s[g.node] += busy
         self.where = f"routing the emits of {g.node}"
         for r in self.sched.complete(g.node, emitted):
             sink.on_fate(r.edge, r.record)
@@ -113,6 +125,7 @@ class _Run:
             steps={} if sched is None else {n: sched.steps_done(n) for n in sched.nodes},
             traceback=tb,
             node_drops=node_drops({n: drop_counts(node) for n, node in self.nodes.items()}),
+            step_time_s=dict(self.step_s),
         )
 
 

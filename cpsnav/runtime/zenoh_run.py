@@ -174,8 +174,8 @@ class LockstepWatch:
                 self.drops.count(key.split("/", 2)[2], e)  # below the prefix cpsnav/<run id>
 
 
-_REPORT_FIELDS = ("hop_ns", "busy_ns", "probe_ns", "probes_malformed", "malformed_dropped",
-                  "node_drops")
+_REPORT_FIELDS = ("hop_ns", "busy_ns", "step_s", "usage", "probe_ns", "probes_malformed",
+                  "malformed_dropped", "node_drops")
 
 
 def _lockstep_report(node: str, names: tuple[str, ...], payload: bytes) -> dict:
@@ -299,6 +299,8 @@ def _lockstep(graph: Graph, recorder, inbox, pubs, agents, line, timing: dict) -
     if "raw_hop_ms" in timing:
         timing["raw_hop_malformed_dropped"] = sum(r["probes_malformed"] for r in reports.values())
     timing["agent_busy_s"] = {n: r["busy_ns"] / 1e9 for n, r in sorted(reports.items())}
+    timing["step_time_s"] = {n: r["step_s"] for n, r in sorted(reports.items())}
+    timing["process_usage"] = {n: r["usage"] for n, r in sorted(reports.items())}
     timing["malformed_dropped"] = inbound.malformed_dropped(
         {**reports, "hub": {"malformed_dropped": watch.drops.counts}})
     timing["node_drops"] = inbound.reported_node_drops(reports)
