@@ -3,6 +3,7 @@ failing or hanging run recorded, retried and never dropped; a bad sweep file ref
 before anything runs."""
 
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -63,6 +64,9 @@ def test_grid_runs_every_cell_and_seed_with_common_seeds(reference):
     assert len({r["content_hash"] for r in table}) == 12  # every run differs
     assert (out / "sweep.json").exists()
     assert not list(out.glob("runs/*/run.mcap"))  # --keep failures: none kept
+    modes = {json.loads(p.read_text())["recording"]["mode"]
+             for p in out.glob("runs/*/config.json")}
+    assert modes == {"summary"}  # a run that completes at once never encodes a frame for run.mcap
 
 
 def test_one_worker_and_dask_give_the_same_table(reference):
@@ -149,6 +153,8 @@ def test_failing_and_hanging_runs_are_recorded_retried_and_the_sweep_completes(
     err = capsys.readouterr().err
     assert "failed: cell 1 seed 4" in err and "failed: cell 2 seed 4" in err
     assert len(list(out.glob("runs/*/run.mcap"))) == 2  # --keep failures
+    boom_config = json.loads((out / "runs" / boom["key"] / "config.json").read_text())
+    assert boom_config["recording"]["mode"] == "full"  # the retry records in full
     leftovers = subprocess.run(["pgrep", "-f", "cpsnav.sweep.child"], capture_output=True,
                                text=True).stdout.split()
     assert not [p for p in leftovers if Path(f"/proc/{p}/cwd").resolve() == tmp_path]
@@ -213,3 +219,19 @@ def test_a_sweep_over_zenoh_gives_the_in_process_table(tmp_path):
     table = (tmp_path / "zenoh" / "results.csv").read_bytes()
     assert table == (tmp_path / "inproc" / "results.csv").read_bytes()
     assert all(r["status"] == "completed" for r in rows(tmp_path / "zenoh"))
+
+
+def test_what_a_sweep_keeps_changes_no_result(reference, tmp_path):
+    """keep none and failures run in recording.mode summary (no frame encoded for a file
+    that is deleted), keep all in full: the same table, byte for byte."""
+    _, out, _ = reference
+    tables = {}
+    for keep in ("all", "none"):
+        run_sweep(write(tmp_path, GRID), tmp_path / keep, workers=2, keep=keep, progress=False)
+        tables[keep] = (tmp_path / keep / "results.csv").read_bytes()
+        modes = {json.loads(p.read_text())["recording"]["mode"]
+                 for p in (tmp_path / keep).glob("runs/*/config.json")}
+        assert modes == {"full" if keep == "all" else "summary"}
+    assert len(list((tmp_path / "all").glob("runs/*/run.mcap"))) == 12
+    assert not list((tmp_path / "none").glob("runs/*/run.mcap"))
+    assert tables["all"] == tables["none"] == (out / "results.csv").read_bytes()

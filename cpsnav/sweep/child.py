@@ -1,12 +1,12 @@
 """`python -m cpsnav.sweep.child`: the process a sweep worker runs its runs in.
 
-It imports cpsnav once and then runs one run per line of stdin: {"config": PATH, "out": DIR}
-(PATH: the run's resolved scenario as JSON; DIR, the run's folder, is replaced: a retry's
-run replaces the failed one's), and answers with one line on stdout:
-{"status", "error", "wall_time_s"}. Anything else it would print goes to stderr. It ends at
-the end of its input, and when its worker dies. The worker starts it in a session of
-its own, so that a run's own processes (its Zenoh agents) go with it when the worker kills
-the group.
+It imports cpsnav once and then runs one run per line of stdin: {"config": PATH, "out": DIR,
+"record": MODE} (PATH: the run's resolved scenario as JSON; DIR, the run's folder, is
+replaced: a retry's run replaces the failed one's; MODE its recording.mode, full or
+summary), and answers with one line on stdout: {"status", "error", "wall_time_s"}.
+Anything else it would print goes to stderr. It ends at the end of its input, and when its
+worker dies. The worker starts it in a session of its own, so that a run's own processes
+(its Zenoh agents) go with it when the worker kills the group.
 """
 
 import json
@@ -29,7 +29,9 @@ PARENT_POLL_S = 0.5
 def _run(task: dict) -> dict:
     start = time.monotonic()
     try:
-        config = validate_scenario(task["config"], json.loads(read_text(task["config"])))
+        data = json.loads(read_text(task["config"]))
+        data["recording"] = {**data.get("recording", {}), "mode": task["record"]}
+        config = validate_scenario(task["config"], data)
         summary = launch.run(config, task["out"], status=False, overwrite=True)
         status, error = summary.get("status", "failed"), summary.get("error")
     except Exception as e:  # noqa: BLE001 - any failure of the run is its outcome

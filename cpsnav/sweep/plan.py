@@ -5,7 +5,8 @@ Cells: the Cartesian product of the dims, row-major (the last dim moves fastest)
 cell and a seed; its scenario is the sweep's scenario with `set`, then the cell's values,
 then run.seed and run.transport applied, validated with its graph before anything runs.
 Its key is the hash of that scenario without the transport (a run gives the same content
-over Zenoh and in-process), and of the cpsnav version: the same key, the same result.
+over Zenoh and in-process) and without recording.mode (what is written, not what is run),
+and of the cpsnav version: the same key, the same result.
 """
 
 import hashlib
@@ -88,9 +89,11 @@ def _cells(dims: list[Dim]) -> list[tuple[tuple[str, Any], ...]]:
 
 
 def run_key(config: ScenarioConfig) -> str:
-    """The hash of the scenario (its transport left out) and the cpsnav version."""
+    """The hash of the scenario (its transport and recording mode left out) and the cpsnav
+    version."""
     data = config.model_dump(mode="json", by_alias=True)
     data["run"].pop("transport")
+    data["recording"].pop("mode")
     text = json.dumps({"config": data, "cpsnav": metadata.version("cpsnav")}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 

@@ -9,6 +9,11 @@ fresh child. `run_task` is a plain function of a plain dict, so both executors r
 
 A task: {"key", "config" (the resolved scenario, a JSON path), "out" (the run's folder),
 "timeout_s", "keep" ("none" | "failures" | "all": which runs keep run.mcap)}.
+A run whose run.mcap cannot be kept is run with recording.mode `summary` (nothing encoded
+for a file that would be deleted; the summary and content hash are the same): with keep
+none every attempt, with keep failures the first; a retry (the first attempt failed) is run
+in full, so a run that fails twice keeps its last attempt's run.mcap, as it always did, and
+one that completes on its retry loses it, as it always did.
 Its outcome (also DIR/runs/<key>/outcome.json): {"key", "status", "error", "attempts",
 "wall_time_s"}; status "completed", or "aborted", "failed", "timeout" after the retry.
 """
@@ -48,7 +53,7 @@ class _Child:
         """One run: its answer, or a failed/timeout outcome (the child then killed)."""
         proc = self.proc
         try:
-            proc.stdin.write((json.dumps({"config": task["config"], "out": task["out"]})
+            proc.stdin.write((json.dumps({k: task[k] for k in ("config", "out", "record")})
                               + "\n").encode())
             proc.stdin.flush()
         except OSError:
@@ -101,12 +106,19 @@ def _kill_child() -> None:
 atexit.register(_kill_child)
 
 
-def _attempt(task: dict) -> dict:
+def record_mode(keep: str, attempt: int) -> str:
+    """The recording mode of attempt `attempt` (1, 2) of a run under `keep`."""
+    if keep == "all" or (keep == "failures" and attempt > 1):
+        return "full"
+    return "summary"
+
+
+def _attempt(task: dict, record: str) -> dict:
     global _child
     if _child is None or not _child.alive():
         _child = _Child(Path(task["out"]).parent.parent / "workers")
     try:
-        answer = _child.run(task, task["timeout_s"])
+        answer = _child.run({**task, "record": record}, task["timeout_s"])
     except BaseException:
         _kill_child()
         raise
@@ -128,7 +140,7 @@ def run_task(task: dict) -> dict:
     attempts = 0
     while True:
         attempts += 1
-        answer = _attempt(task)
+        answer = _attempt(task, record_mode(task["keep"], attempts))
         if answer["status"] == "completed" or attempts == ATTEMPTS:
             break
     outcome = {"key": task["key"], "status": answer["status"], "error": answer.get("error"),
