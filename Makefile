@@ -19,12 +19,9 @@ test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(PY) -m pytest -q
 
+# every benchmark, then one table of all their targets (PASS/MISS); BENCH=--quick for a short one
 bench: $(STAMP)
-	$(PY) benchmarks/core_speed.py
-	$(PY) benchmarks/channel_speed.py
-	$(PY) benchmarks/shim_overhead.py
-	$(PY) benchmarks/graph_speed.py
-	$(PY) benchmarks/sweep_speed.py
+	$(PY) benchmarks/bench_all.py $(BENCH)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

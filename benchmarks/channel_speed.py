@@ -8,11 +8,12 @@ import statistics
 import time
 
 import numpy as np
+from targets import target
 
 from channel.loss import build_loss
 from channel.specs import parse_loss_spec
 
-TARGET = 1e6  # decisions per second (issue 3)
+TARGET = 1e6  # decisions per second (issue 3), batched
 N_BATCH, N_SCALAR, REPEATS = 1_000_000, 50_000, 5
 SPECS = {
     "bernoulli": {"kind": "bernoulli", "p": 0.1},
@@ -47,6 +48,7 @@ def main() -> None:
         b, s = rate(batch, N_BATCH), rate(scalar, N_SCALAR)
         print(f"{name:<18}{'batch':<10}{b:>14,.0f}{b / TARGET:>10.2f}")
         print(f"{name:<18}{'decide()':<10}{s:>14,.0f}{s / TARGET:>10.2f}")
+        print(target(f"{name} batched decisions/s", b, ">=", TARGET, fmt=",.0f"))
 
 
 if __name__ == "__main__":

@@ -1,8 +1,19 @@
-"""Speed of the process graph against issue 4's targets, in one run.
+"""Speed of the process graph against issues 4's and 15's targets, in one run.
 
 The Fig. 20 scenario (configs/paper/fig20_burst_loss.yaml) at full Kinect resolution
-(512 x 424) in lockstep, recorded as `cpsnav run` records it:
-- real-time factor over Zenoh (target >= 10) and in-process, and their ratio (target >= 0.67);
+(512 x 424) in lockstep, in-process and over Zenoh, each recorded as `cpsnav run` records it
+(recording.mode full) and with recording off (mode none: the summary and content hash are
+built, nothing is written). Each of these runs is launched from a fresh process of its own
+(`--one`), so its launcher's peak RSS is its own.
+- the runtime's own overhead: the sum of the nodes' step times (perf_counter around every
+  node.step, in the run; the summary's step_time_s) against the wall time. Target:
+  in-process with recording off, wall <= 1.3 x the sum of step times;
+- real-time factor over Zenoh (target >= 10) and in-process, and their ratio (recorded
+  runs; targets >= 0.67, issue 4, and >= 0.8, issue 15);
+- per process: CPU seconds and peak RSS (each agent's and the recorder's over its life, the
+  launcher's over the run; the in-process run is one process), with each agent's step time;
+- the recorder's share: in-process, 1 - wall(off) / wall(recorded); over Zenoh the recorder
+  process's CPU against all of the run's processes', and 1 - wall(off) / wall(recorded);
 - per-hop latency of the bus against raw Zenoh measured in the same run. A bus hop is one
   way, on the monotonic clock all processes share: from an agent's stamp before it packs
   and publishes a batch to the downstream agent's subscriber callback. One more Zenoh run
@@ -12,13 +23,14 @@ The Fig. 20 scenario (configs/paper/fig20_burst_loss.yaml) at full Kinect resolu
   p50 within 2x of that raw p50. For scale it also prints a raw ping-pong (64 B, a callback
   echo in another process; one-way legs and round trip / 2) on the idle machine and paced
   every 2 ms from its own processes alongside the probed run: how far the graph's own load
-  slows every hop, raw or not. Callbacks are called as the bus's are (on Zenoh's thread);
-- where the time goes: each agent's compute time and the recorder process's CPU time.
+  slows every hop, raw or not. Callbacks are called as the bus's are (on Zenoh's thread).
+Runs of one kind are repeated `--repeat` times, interleaved; the best (highest RTF) is kept.
 
     .venv/bin/python benchmarks/graph_speed.py [--repeat N] [--duration S] [--pings N]
 """
 
 import argparse
+import json
 import queue
 import signal
 import struct
@@ -31,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 import zenoh
+from targets import target
 
 from cpsnav.config import load_scenario
 from cpsnav.launch import run
@@ -43,7 +56,8 @@ from cpsnav.zenoh_session import (
 )
 
 CONFIG = Path(__file__).resolve().parent.parent / "configs/paper/fig20_burst_loss.yaml"
-RTF_TARGET, RATIO_TARGET, HOP_TARGET = 10.0, 0.67, 2.0
+RTF_TARGET, RATIO_TARGET, RATIO_TARGET_15, HOP_TARGET = 10.0, 0.67, 0.8, 2.0
+STEP_TARGET = 1.3  # in-process, recording off: wall <= 1.3 x the sum of step times
 KINECT = (512, 424)
 
 
@@ -113,34 +127,61 @@ def raw_ping_pong(n: int, size: int = 64, pause_s: float = 0.0,
         close_quietly(session)
 
 
-def graph_run(transport: str, duration: float | None, out: Path, probe: bool = False) -> dict:
+def scenario(transport: str, duration: float | None, record: str):
     config = load_scenario(CONFIG)
     data = config.model_dump(by_alias=True)
     data["run"].update(transport=transport, mode="lockstep")
+    data["recording"]["mode"] = record
     if duration is not None:
         data["run"]["duration_s"] = duration
     config = type(config).model_validate(data)
     if (config.sensor.width, config.sensor.height) != KINECT:
         raise SystemExit(f"{CONFIG} is not at full Kinect resolution {KINECT}")
-    summary = run(config, out, status=False, probe=probe)
+    return config
+
+
+def graph_run(transport: str, duration: float | None, out: Path | None, probe: bool = False,
+              record: str = "full") -> dict:
+    """One run in this process; its summary."""
+    summary = run(scenario(transport, duration, record), out, status=False, probe=probe)
     if summary["status"] != "completed":
         raise SystemExit(f"the {transport} run did not complete: {summary['error']}")
     return summary
+
+
+def fresh_run(transport: str, record: str, duration: float | None, tmp: Path) -> dict:
+    """One run launched from a fresh process (`--one`); its summary."""
+    path = tmp / f"{transport}-{record}-{time.monotonic_ns()}.json"
+    command = [sys.executable, __file__, "--one", transport, record, str(path)]
+    if duration is not None:
+        command += ["--duration", str(duration)]
+    subprocess.run(command, check=True)
+    return json.loads(path.read_text())
+
+
+def one(transport: str, record: str, path: Path, duration: float | None) -> None:
+    out = None if record == "none" else path.with_suffix("")
+    path.write_text(json.dumps(graph_run(transport, duration, out, record=record)))
 
 
 def ms(ns) -> float:
     return float(ns) / 1e6
 
 
+KINDS = (("inproc", "none"), ("inproc", "full"), ("zenoh", "full"), ("zenoh", "none"))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=1,
-                        help="runs per transport (best is kept)")
+                        help="runs of each kind, interleaved (best is kept)")
     parser.add_argument("--duration", type=float, help="override run.duration_s")
     parser.add_argument("--pings", type=int, default=2000)
     parser.add_argument("--echo", nargs=2, metavar=("ENDPOINT", "PREFIX"),
                         help=argparse.SUPPRESS)
     parser.add_argument("--paced-pings", type=Path, help=argparse.SUPPRESS)
+    parser.add_argument("--one", nargs=3, metavar=("TRANSPORT", "RECORD", "JSON"),
+                        help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.echo:
         echo(*args.echo)
@@ -150,38 +191,93 @@ def main() -> None:
         signal.signal(signal.SIGINT, lambda *_: stop.set())
         np.save(args.paced_pings, raw_ping_pong(10**7, pause_s=0.002, stop=stop))
         return
+    if args.one:
+        one(args.one[0], args.one[1], Path(args.one[2]), args.duration)
+        return
     with tempfile.TemporaryDirectory() as tmp:
         progress(f"raw ping-pong on the idle machine ({args.pings} pings)")
         idle = raw_ping_pong(args.pings)
-        runs = {"inproc": [], "zenoh": []}
+        runs: dict[tuple[str, str], list[dict]] = {kind: [] for kind in KINDS}
         for i in range(args.repeat):
-            for transport in runs:
-                summary = graph_run(transport, args.duration, Path(tmp) / f"{transport}{i}")
-                runs[transport].append(summary)
-                progress(f"run {i + 1}/{args.repeat} {transport}: RTF "
+            for kind in KINDS:
+                summary = fresh_run(*kind, args.duration, Path(tmp))
+                runs[kind].append(summary)
+                progress(f"run {i + 1}/{args.repeat} {kind[0]} recording {kind[1]}: RTF "
                          f"{summary['real_time_factor']:.2f}")
         probed, paced = probed_run(args.duration, Path(tmp))
         progress(f"probed zenoh run: RTF {probed['real_time_factor']:.2f}")
-    best = {t: max(rs, key=lambda s: s["real_time_factor"]) for t, rs in runs.items()}
-    z, ip = best["zenoh"], best["inproc"]
-    if len({z["content_hash"], ip["content_hash"], probed["content_hash"]}) != 1:
-        raise SystemExit("content hashes differ between the buses or with probes")
+    best = {k: max(rs, key=lambda s: s["real_time_factor"]) for k, rs in runs.items()}
+    hashes = {s["content_hash"] for rs in runs.values() for s in rs} | {probed["content_hash"]}
+    if len(hashes) != 1:
+        raise SystemExit("content hashes differ between the buses, recording modes or probes")
+    z, ip = best["zenoh", "full"], best["inproc", "full"]
+    print(f"Fig. 20 scenario, {z['sim_time_s']:g} s sim, {KINECT[0]} x {KINECT[1]} depth, "
+          f"lockstep; best of {args.repeat} per kind (2 shared cores)")
+    for (t, record), rs in runs.items():
+        rtfs = ", ".join(f"{s['real_time_factor']:.2f}" for s in rs)
+        print(f"  RTF {t:6s} recording {record:4s} {best[t, record]['real_time_factor']:6.2f}  "
+              f"(runs: {rtfs}; wall {best[t, record]['wall_time_s']:.2f} s)")
+    print_overhead(best)
+    print_processes(best)
+    print_recorder(best)
     ratio = z["real_time_factor"] / ip["real_time_factor"]
+    off = best["zenoh", "none"]["real_time_factor"] / best["inproc", "none"]["real_time_factor"]
+    print(f"  zenoh / inproc RTF: recorded {ratio:.2f}, recording off {off:.2f}")
+    print(target("RTF zenoh, recorded", z["real_time_factor"], ">=", RTF_TARGET))
+    print(target("RTF zenoh / inproc, recorded (issue 4)", ratio, ">=", RATIO_TARGET))
+    print(target("RTF zenoh / inproc, recorded (issue 15)", ratio, ">=", RATIO_TARGET_15))
+    print_hops(probed, idle, paced)
+
+
+def print_overhead(best: dict) -> None:
+    """The sum of the nodes' step times against the wall time, per kind of run."""
+    print("  the runtime's own overhead: wall time against the sum of the nodes' step times")
+    for (t, record), s in best.items():
+        steps = sum(s["step_time_s"].values())
+        wall = s["wall_time_s"]
+        print(f"    {t:6s} recording {record:4s}: steps {steps:5.2f} s, wall {wall:5.2f} s, "
+              f"wall / steps {wall / steps:4.2f}" + (
+                  f", the runtime's share {1 - steps / wall:4.0%}" if t == "inproc" else
+                  " (the agents step in parallel)"))
+    s = best["inproc", "none"]
+    print(target("inproc, recording off: wall / sum of step times",
+                 s["wall_time_s"] / sum(s["step_time_s"].values()), "<=", STEP_TARGET))
+
+
+def print_processes(best: dict) -> None:
+    """Per process: CPU seconds, step seconds, peak RSS."""
+    for kind in (("inproc", "full"), ("zenoh", "full")):
+        s = best[kind]
+        usage, steps = s["process_usage"], s["step_time_s"]
+        total = sum(u["cpu_s"] for u in usage.values())
+        print(f"  processes of the {kind[0]} run, recorded (CPU {total:.2f} s in all, "
+              f"wall {s['wall_time_s']:.2f} s):")
+        for name, u in usage.items():
+            step = f", steps {steps[name]:5.2f} s" if name in steps else (
+                f", steps {sum(steps.values()):5.2f} s (every node)" if kind[0] == "inproc"
+                else "")
+            print(f"    {name:10s} CPU {u['cpu_s']:5.2f} s{step}, peak RSS "
+                  f"{u['max_rss_mb']:6.1f} MiB")
+
+
+def print_recorder(best: dict) -> None:
+    """The recorder's share of each transport's run."""
+    for t in ("inproc", "zenoh"):
+        full, off = best[t, "full"], best[t, "none"]
+        share = 1 - off["wall_time_s"] / full["wall_time_s"]
+        line = f"  the recorder's share, {t}: writing run.mcap {share:4.0%} of the wall time"
+        if t == "zenoh":
+            usage = full["process_usage"]
+            cpu = usage["recorder"]["cpu_s"] / sum(u["cpu_s"] for u in usage.values())
+            line += (f"; the recorder process {cpu:4.0%} of the run's CPU (recorded), "
+                     f"{usage['recorder']['cpu_s']:.2f} s, "
+                     f"{off['process_usage']['recorder']['cpu_s']:.2f} s recording off")
+        print(line)
+
+
+def print_hops(probed: dict, idle: np.ndarray, paced: np.ndarray) -> None:
     bus, raw = probed["bus_hop_ms"], probed["raw_hop_ms"]
     hop_ratio = bus["p50_ms"] / raw["p50_ms"]
-
-    def verdict(ok: bool) -> str:
-        return "met" if ok else "MISSED"
-
-    print(f"Fig. 20 scenario, {z['sim_time_s']:g} s sim, {KINECT[0]} x {KINECT[1]} depth, "
-          f"lockstep, recorded; best of {args.repeat} (2 shared cores)")
-    for t, rs in runs.items():
-        rtfs = ", ".join(f"{s['real_time_factor']:.2f}" for s in rs)
-        print(f"  RTF {t:7s} {best[t]['real_time_factor']:6.2f}  (runs: {rtfs}; wall "
-              f"{best[t]['wall_time_s']:.2f} s)")
-    print(f"  RTF zenoh >= {RTF_TARGET:g}: {verdict(z['real_time_factor'] >= RTF_TARGET)}")
-    print(f"  ratio zenoh / inproc {ratio:.2f} (target >= {RATIO_TARGET}): "
-          f"{verdict(ratio >= RATIO_TARGET)}")
     print(f"  hops, one way, in the probed Zenoh run (RTF {probed['real_time_factor']:.2f}):")
     print(f"    bus hop            p50 {bus['p50_ms']:.3f} ms  p99 {bus['p99_ms']:.3f} ms  "
           f"({bus['n']}: each batch to each downstream agent)")
@@ -191,8 +287,6 @@ def main() -> None:
     per_link = ", ".join(f"{link} {h['p50_ms']:.3f}/{by_link[link]['p50_ms']:.3f}"
                          for link, h in probed["bus_hop_ms_by_link"].items())
     print(f"    p50 per link, bus/raw (ms): {per_link}")
-    print(f"  bus / raw Zenoh p50 in the same run {hop_ratio:.2f} (target <= {HOP_TARGET:g}): "
-          f"{verdict(hop_ratio <= HOP_TARGET)}")
     for name, r in (("idle machine", idle), ("paced in run", paced)):
         print(f"  raw ping-pong, {name}: one-way p50 {p(legs(r), 50):.3f} ms  "
               f"p99 {p(legs(r), 99):.3f} ms; round trip / 2 p50 {p(r[:, 1], 50):.3f} ms  "
@@ -200,9 +294,7 @@ def main() -> None:
                                              "beside the probed run)" if r is paced else ")"))
     print(f"  bus hop / paced ping-pong one-way p50 {bus['p50_ms'] / p(legs(paced), 50):.2f} "
           f"(the cost of the graph's load on a hop at the graph's busy moments)")
-    busy = ", ".join(f"{n} {s:.2f}" for n, s in z["agent_busy_s"].items())
-    print(f"  where the time goes (zenoh, s): agents busy {busy}; recorder process CPU "
-          f"{z['recorder_cpu_s']:.2f}; agent start-up {z['startup_s']:.2f} (not in the RTF)")
+    print(target("bus / raw Zenoh hop p50, same run", hop_ratio, "<=", HOP_TARGET))
 
 
 def probed_run(duration: float | None, tmp: Path) -> tuple[dict, np.ndarray]:

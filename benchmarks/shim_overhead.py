@@ -30,6 +30,8 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from targets import target  # noqa: E402
+
 from cpsnav.zenoh_session import TokenWatch, endpoint, free_port, open_session  # noqa: E402
 
 MODES = ("direct", "relay", "shim")
@@ -153,10 +155,9 @@ def orchestrate(count: int, period_s: float) -> int:
     overhead = s50 - r50
     print(f"  Zenoh's own extra hop (relay - direct, p50): {hop:8.1f} us")
     print(f"  shim - direct (p50):                         {s50 - d50:8.1f} us")
-    print(
-        f"  shim overhead beyond the hop (shim - relay): {overhead:8.1f} us "
-        f"(target <= {TARGET_US:.0f} us: {'met' if overhead <= TARGET_US else 'NOT met'})"
-    )
+    print(f"  shim overhead beyond the hop (shim - relay): {overhead:8.1f} us")
+    print(target("shim overhead beyond a Zenoh hop, p50", overhead, "<=", TARGET_US,
+                 fmt=".1f", unit=" us"))
     print(f"  ratios p50: shim/direct {s50 / d50:.2f}, relay/direct {r50 / d50:.2f}, "
           f"shim/relay {s50 / r50:.2f}")  # fmt: skip
     return 0

@@ -15,6 +15,7 @@ import tempfile
 from pathlib import Path
 
 import yaml
+from targets import target
 
 from cpsnav.sweep.run import run_sweep
 
@@ -39,10 +40,6 @@ def one_sweep(tmp: Path, workers: int, name: str) -> tuple[float, float]:
     return 60.0 * result.ran / result.wall_time_s, result.wall_time_s / (runs_s / workers) - 1.0
 
 
-def verdict(ok: bool) -> str:
-    return "PASS" if ok else "MISS"
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeat", type=int, default=1, help="interleaved 1/2-worker pairs")
@@ -53,11 +50,11 @@ def main() -> None:
             two, over2 = one_sweep(Path(d), 2, f"two{k}")
             eff = two / (2 * one)
             print(f"[{k}] 1 worker {one:6.1f} runs/min, 2 workers {two:6.1f} runs/min")
-            print(f"    parallel efficiency {eff:.2f} (>= {EFFICIENCY_TARGET}) "
-                  f"{verdict(eff >= EFFICIENCY_TARGET)}")
+            print("    " + target(f"[{k}] sweep parallel efficiency, 2 workers", eff, ">=",
+                                   EFFICIENCY_TARGET))
             for n, over in ((1, over1), (2, over2)):
-                print(f"    overhead with {n} worker(s) {100 * over:5.1f} % "
-                      f"(<= {100 * OVERHEAD_TARGET:.0f} %) {verdict(over <= OVERHEAD_TARGET)}")
+                print("    " + target(f"[{k}] sweep overhead, {n} worker(s)", 100 * over, "<=",
+                                       100 * OVERHEAD_TARGET, fmt=".1f", unit=" %"))
 
 
 if __name__ == "__main__":

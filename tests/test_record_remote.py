@@ -67,6 +67,8 @@ def test_the_process_records_what_the_recorder_records_in_process(tmp_path):
     feed(remote, events[50:])
     summary = remote.finish("completed", None, TIMING)
     assert summary.pop("recorder_cpu_s") > 0
+    usage = summary.pop("process_usage")["recorder"]
+    assert usage["cpu_s"] > 0 and usage["max_rss_mb"] > 10
     assert summary == expected
     assert (tmp_path / "remote" / "run.mcap").stat().st_size > 1000
     assert json.loads((tmp_path / "remote" / "summary.json").read_text())["content_hash"] == (

@@ -18,8 +18,8 @@ liveliness token `<prefix>/alive/<name>` (ready).
   interrupt) makes T the run's end: it runs its steps up to T, publishes its last bulk
   (also when it was already past T) and goes on as at the end. When it has run its last
   step it publishes a report (the one-way latency of every batch it received, its compute
-  time, the time inside the node's steps (perf_counter around each), its CPU seconds and
-  peak RSS).
+  time, the time inside the node's steps (perf_counter around each), its CPU seconds (over
+  its life, and since the start: cpu_run_s) and peak RSS).
 - `--probe` (lockstep, for benchmarks/graph_speed.py): before each batch the agent also puts
   a raw 8-byte stamp on the same session (cpsnav.runtime.wire PROBE), and its report gives
   the one-way latency of its upstream nodes' probes beside that of their batches.
@@ -53,7 +53,7 @@ from cpsnav.node import NS_PER_S, Delivery, Node, NodeSpec, check_emit, drop_cou
 from cpsnav.runtime import inbound, wire
 from cpsnav.runtime.inbound import Drops, MessageCheck
 from cpsnav.runtime.peer import PeerSchedule
-from cpsnav.runtime.stats import process_usage
+from cpsnav.runtime.stats import cpu_s, process_usage
 from cpsnav.seeding import named_rng
 from cpsnav.zenoh_session import (
     TokenWatch,
@@ -203,6 +203,7 @@ class Agent:
     def run_lockstep(self, sched: PeerSchedule) -> None:
         hops: dict[str, list[int]] = {up: [] for up in sched.progress}
         busy = 0
+        cpu_start = cpu_s()
         bulk = Pending()
         started = False  # upstream batches may come before the start: they are kept
         while not self.stop.is_set() and not sched.finished:
@@ -219,6 +220,7 @@ class Agent:
                     hops[wire.split_key(key)[0]].append(arrival - head.sent_ns)
             elif isinstance(head, wire.StartHeader):
                 started = self._wait_peers(sched.downstream)
+                cpu_start = cpu_s()
             elif isinstance(head, wire.StopHeader):
                 try:
                     stop_ns = inbound.stop_time(head, sched.end_ns)
@@ -234,7 +236,8 @@ class Agent:
             chunks, items, fates = bulk.take(sched.progress_ns)  # stopped ahead of the stop
             self._send("bulk", chunks, sched.progress_ns, items, fates)
         report = {"node": self.name, "steps": sched.next, "hop_ns": hops, "busy_ns": busy,
-                  "step_s": self.step_s, "usage": process_usage(), "probe_ns": self.probe_ns,
+                  "step_s": self.step_s, "probe_ns": self.probe_ns,
+                  "usage": {**process_usage(), "cpu_run_s": cpu_s() - cpu_start},
                   "probes_malformed": self.probes_malformed,
                   "malformed_dropped": self.drops.counts, "node_drops": drop_counts(self.node)}
         self.pubs["report"].put(wire.encode_report(report), attachment=wire.ReportHeader().pack())
