@@ -22,7 +22,7 @@ SCRIPTS = [
     ("core_speed.py", [], ["--frames", "60"]),
     ("channel_speed.py", [], []),
     ("shim_overhead.py", [], ["--count", "500"]),
-    ("graph_speed.py", ["--repeat", "2"], ["--duration", "10"]),
+    ("graph_speed.py", ["--repeat", "3"], ["--duration", "10"]),
     ("sweep_speed.py", [], []),
 ]
 VERDICT = re.compile(r"\b(PASS|MISS)\b")
@@ -60,7 +60,7 @@ def main() -> int:
         for line in lines:
             print(f"  {line}")
         if not lines and status == 0:
-            print("  (no target lines)")
+            print("  (no target lines: print them with benchmarks/targets.py)")
     every = [line for _, _, lines, _ in results for line in lines]
     passed = sum(VERDICT.search(line).group(1) == "PASS" for line in every)
     print(f"{passed} PASS, {len(every) - passed} MISS")

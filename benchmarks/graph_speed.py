@@ -9,11 +9,13 @@ built, nothing is written). Each of these runs is launched from a fresh process 
   node.step, in the run; the summary's step_time_s) against the wall time. Target:
   in-process with recording off, wall <= 1.3 x the sum of step times;
 - real-time factor over Zenoh (target >= 10) and in-process, and their ratio (recorded
-  runs; targets >= 0.67, issue 4, and >= 0.8, issue 15);
+  runs: targets >= 0.67, issue 4, and >= 0.8, issue 15; recording off: >= 0.8, the harder
+  one, since in-process the recorder's file costs the run's own thread);
 - per process: CPU seconds and peak RSS (each agent's and the recorder's over its life, the
   launcher's over the run; the in-process run is one process), with each agent's step time;
-- the recorder's share: in-process, 1 - wall(off) / wall(recorded); over Zenoh the recorder
-  process's CPU against all of the run's processes', and 1 - wall(off) / wall(recorded);
+- the recorder's share: in-process the wall time inside its calls (the summary's
+  recorder_time_s) against the run's, over Zenoh the recorder process's CPU against all of
+  the run's processes'; and 1 - wall(off) / wall(recorded), from two runs;
 - per-hop latency of the bus against raw Zenoh measured in the same run. A bus hop is one
   way, on the monotonic clock all processes share: from an agent's stamp before it packs
   and publishes a batch to the downstream agent's subscriber callback. One more Zenoh run
@@ -226,6 +228,8 @@ def main() -> None:
     print(target("RTF zenoh, recorded", z["real_time_factor"], ">=", RTF_TARGET))
     print(target("RTF zenoh / inproc, recorded (issue 4)", ratio, ">=", RATIO_TARGET))
     print(target("RTF zenoh / inproc, recorded (issue 15)", ratio, ">=", RATIO_TARGET_15))
+    print(target("RTF zenoh / inproc, recording off (issue 15; in-process pays no recorder)",
+                 off, ">=", RATIO_TARGET_15))
     print_hops(probed, idle, paced)
 
 
@@ -261,18 +265,23 @@ def print_processes(best: dict) -> None:
 
 
 def print_recorder(best: dict) -> None:
-    """The recorder's share of each transport's run."""
+    """The recorder's share of each transport's run: within one run (the time in its calls
+    in-process, its process's CPU over Zenoh), and between the recorded run and the one with
+    recording off (two runs: noisier)."""
+    full, off = best["inproc", "full"], best["inproc", "none"]
+    print(f"  the recorder's share, inproc: its calls {full['recorder_time_s']:.2f} s, "
+          f"{full['recorder_time_s'] / full['wall_time_s']:4.0%} of the wall time recorded; "
+          f"{off['recorder_time_s']:.2f} s, "
+          f"{off['recorder_time_s'] / off['wall_time_s']:4.0%} recording off (hash, summary)")
+    full, off = best["zenoh", "full"], best["zenoh", "none"]
+    usage = full["process_usage"]
+    cpu = usage["recorder"]["cpu_s"] / sum(u["cpu_s"] for u in usage.values())
+    print(f"  the recorder's share, zenoh: its process {usage['recorder']['cpu_s']:.2f} s CPU, "
+          f"{cpu:4.0%} of the run's processes' CPU recorded; "
+          f"{off['process_usage']['recorder']['cpu_s']:.2f} s recording off")
     for t in ("inproc", "zenoh"):
-        full, off = best[t, "full"], best[t, "none"]
-        share = 1 - off["wall_time_s"] / full["wall_time_s"]
-        line = f"  the recorder's share, {t}: writing run.mcap {share:4.0%} of the wall time"
-        if t == "zenoh":
-            usage = full["process_usage"]
-            cpu = usage["recorder"]["cpu_s"] / sum(u["cpu_s"] for u in usage.values())
-            line += (f"; the recorder process {cpu:4.0%} of the run's CPU (recorded), "
-                     f"{usage['recorder']['cpu_s']:.2f} s, "
-                     f"{off['process_usage']['recorder']['cpu_s']:.2f} s recording off")
-        print(line)
+        share = 1 - best[t, "none"]["wall_time_s"] / best[t, "full"]["wall_time_s"]
+        print(f"  1 - wall(recording off) / wall(recorded), {t}: {share:4.0%} (two runs)")
 
 
 def print_hops(probed: dict, idle: np.ndarray, paced: np.ndarray) -> None:

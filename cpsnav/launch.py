@@ -22,11 +22,12 @@ monitor's state.
 Measurements in the summary (wall clock, never hashed): every run step_time_s (each node's
 seconds inside its steps; lockstep) and process_usage (per process: cpu_s, max_rss_mb; the
 launcher's CPU counted from the run's start, an agent's and the recorder's over its life);
-zenoh runs add startup_s and recorder_cpu_s; zenoh lockstep bus_hop_ms and
-bus_hop_ms_by_link (one-way latency of each batch to each downstream agent), agent_busy_s
-and, with `probe`, raw_hop_ms(_by_link) and raw_hop_malformed_dropped; zenoh realtime
-link_latency_ms, step_timing_ms and control_period_jitter_ms; every run node_drops (what
-nodes dropped themselves, cpsnav.node).
+inproc runs recorder_time_s (the wall time inside the recorder's calls); zenoh runs add
+startup_s and recorder_cpu_s; zenoh lockstep bus_hop_ms and bus_hop_ms_by_link (one-way
+latency of each batch to each downstream agent), agent_busy_s and, with `probe`,
+raw_hop_ms(_by_link) and raw_hop_malformed_dropped; zenoh realtime link_latency_ms,
+step_timing_ms and control_period_jitter_ms; every run node_drops (what nodes dropped
+themselves, cpsnav.node).
 """
 
 import secrets
@@ -206,6 +207,7 @@ def _run_inproc(graph: Graph, factory, mode: str, recorder, line: StatusLine,
     timing["wall_time_s"] = result.wall_time_s
     timing["node_drops"] = result.node_drops
     timing["step_time_s"] = result.step_time_s
+    timing["recorder_time_s"] = result.sink_time_s
     if result.traceback:
         sys.stderr.write(result.traceback)
     return result.status, result.error

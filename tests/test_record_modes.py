@@ -18,7 +18,7 @@ DURATION_S = 6.0  # the first burst (4-6 s) on the command link: fates and loss 
 # wall-clock measurements: they differ from run to run, never hashed
 MEASUREMENTS = {"wall_time_s", "real_time_factor", "run_id", "endpoint", "startup_s",
                 "recorder_cpu_s", "bus_hop_ms", "bus_hop_ms_by_link", "agent_busy_s",
-                "step_time_s", "process_usage"}
+                "step_time_s", "process_usage", "recorder_time_s"}
 FILES = {"full": {"config.json", "run.mcap", "summary.json"},
          "summary": {"config.json", "summary.json"}}
 

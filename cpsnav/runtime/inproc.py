@@ -5,7 +5,8 @@ created once and passed to every step), a per-(node, port) emit counter, each no
 time so far. Inputs: the scenario's Graph and a factory that builds each node by name.
 Outputs: every emit (checked against its node's declared outputs) and edge fate to the
 sink, a `RunOutcome`. The step time is the wall time inside `node.step` (perf_counter
-around each call: about 0.1 us a step, under 1 ms for the Fig. 20 run's 8 000 steps).
+around each call: about 0.1 us a step, under 1 ms for the Fig. 20 run's 8 000 steps); the
+sink's time likewise, around each emit and each grant's fates.
 """
 
 import time
@@ -29,8 +30,8 @@ _sleep = time.sleep
 @dataclass
 class RunOutcome:
     """How a run ended: status, error text (None when completed), times, steps per node,
-    the seconds each node spent in its steps, what the nodes dropped themselves
-    (cpsnav.node.node_drops)."""
+    the seconds each node spent in its steps and the run in the sink's calls, what the
+    nodes dropped themselves (cpsnav.node.node_drops)."""
 
     status: Literal["completed", "aborted"]
     error: str | None
@@ -40,6 +41,7 @@ class RunOutcome:
     traceback: str | None = None
     node_drops: dict[str, dict[str, int]] = field(default_factory=dict)
     step_time_s: dict[str, float] = field(default_factory=dict)
+    sink_time_s: float = 0.0
 
 
 class _Run:
@@ -54,6 +56,7 @@ class _Run:
         self.rngs = {}
         self.seq: dict[tuple[str, str], int] = {}
         self.step_s: dict[str, float] = {}
+        self.sink_s = 0.0
         self.where = "setup"
         self.next_progress_ns = PROGRESS_EVERY_NS
         self.reported_ns = -1
@@ -97,12 +100,17 @@ class _Run:
                 key = (g.node, e.port)
                 seq = self.seq.get(key, 0)
                 self.seq[key] = seq + 1
+                begin = perf_counter()
                 sink.on_emit(g.node, e.port, t_ns, seq, e.msg, None)
+                self.sink_s += perf_counter() - begin
                 emitted.append((t_ns, e))
         self.step_s[g.node] += busy
         self.where = f"routing the emits of {g.node}"
-        for r in self.sched.complete(g.node, emitted):
+        routed = self.sched.complete(g.node, emitted)
+        begin = perf_counter()
+        for r in routed:
             sink.on_fate(r.edge, r.record)
+        self.sink_s += perf_counter() - begin
         self.progress()
 
     def progress(self) -> None:
@@ -126,6 +134,7 @@ class _Run:
             traceback=tb,
             node_drops=node_drops({n: drop_counts(node) for n, node in self.nodes.items()}),
             step_time_s=dict(self.step_s),
+            sink_time_s=self.sink_s,
         )
 
 
