@@ -15,10 +15,12 @@ from cpsnav.errors import ConfigError
 ROOT = Path(__file__).resolve().parents[1]
 FIG20 = ROOT / "configs" / "paper" / "fig20_burst_loss.yaml"
 DURATION_S = 6.0  # the first burst (4-6 s) on the command link: fates and loss holds matter
-# wall-clock measurements: they differ from run to run, never hashed
+# wall-clock measurements: they differ from run to run, never hashed; and the agents' exit
+# statuses (an agent slower than the shutdown's 2 s to leave on `stop` gets SIGINT: seen on
+# the loaded machine, in every recording mode)
 MEASUREMENTS = {"wall_time_s", "real_time_factor", "run_id", "endpoint", "startup_s",
                 "recorder_cpu_s", "bus_hop_ms", "bus_hop_ms_by_link", "agent_busy_s",
-                "step_time_s", "process_usage", "recorder_time_s"}
+                "step_time_s", "process_usage", "recorder_time_s", "agent_exit_status"}
 FILES = {"full": {"config.json", "run.mcap", "summary.json"},
          "summary": {"config.json", "summary.json"}}
 
