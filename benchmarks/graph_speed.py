@@ -26,7 +26,8 @@ built, nothing is written). Each of these runs is launched from a fresh process 
   echo in another process; one-way legs and round trip / 2) on the idle machine and paced
   every 2 ms from its own processes alongside the probed run: how far the graph's own load
   slows every hop, raw or not. Callbacks are called as the bus's are (on Zenoh's thread).
-Runs of one kind are repeated `--repeat` times, interleaved; the best (highest RTF) is kept.
+Runs of one kind are repeated `--repeat` times, interleaved: the RTF target takes the best
+run, the ratios the median over the repeats (each zenoh / inproc pair from one repeat).
 
     .venv/bin/python benchmarks/graph_speed.py [--repeat N] [--duration S] [--pings N]
 """
@@ -35,6 +36,7 @@ import argparse
 import json
 import queue
 import signal
+import statistics
 import struct
 import subprocess
 import sys
@@ -212,19 +214,17 @@ def main() -> None:
     hashes = {s["content_hash"] for rs in runs.values() for s in rs} | {probed["content_hash"]}
     if len(hashes) != 1:
         raise SystemExit("content hashes differ between the buses, recording modes or probes")
-    z, ip = best["zenoh", "full"], best["inproc", "full"]
+    z = best["zenoh", "full"]
     print(f"Fig. 20 scenario, {z['sim_time_s']:g} s sim, {KINECT[0]} x {KINECT[1]} depth, "
           f"lockstep; best of {args.repeat} per kind (2 shared cores)")
     for (t, record), rs in runs.items():
         rtfs = ", ".join(f"{s['real_time_factor']:.2f}" for s in rs)
         print(f"  RTF {t:6s} recording {record:4s} {best[t, record]['real_time_factor']:6.2f}  "
               f"(runs: {rtfs}; wall {best[t, record]['wall_time_s']:.2f} s)")
-    print_overhead(best)
+    print_overhead(best, runs)
     print_processes(best)
     print_recorder(best)
-    ratio = z["real_time_factor"] / ip["real_time_factor"]
-    off = best["zenoh", "none"]["real_time_factor"] / best["inproc", "none"]["real_time_factor"]
-    print(f"  zenoh / inproc RTF: recorded {ratio:.2f}, recording off {off:.2f}")
+    ratio, off = (pair_ratio(runs, record) for record in ("full", "none"))
     print(target("RTF zenoh, recorded", z["real_time_factor"], ">=", RTF_TARGET))
     print(target("RTF zenoh / inproc, recorded (issue 4)", ratio, ">=", RATIO_TARGET))
     print(target("RTF zenoh / inproc, recorded (issue 15)", ratio, ">=", RATIO_TARGET_15))
@@ -233,7 +233,18 @@ def main() -> None:
     print_hops(probed, idle, paced)
 
 
-def print_overhead(best: dict) -> None:
+def pair_ratio(runs: dict, record: str) -> float:
+    """The median over the repeats of zenoh RTF / inproc RTF, each pair from one repeat (the
+    runs next to each other in time, so under the same load); printed with every pair's."""
+    pairs = [z["real_time_factor"] / i["real_time_factor"]
+             for i, z in zip(runs["inproc", record], runs["zenoh", record], strict=True)]
+    value = statistics.median(pairs)
+    print(f"  zenoh / inproc RTF, recording {record}: median {value:.2f} of the repeats' "
+          f"pairs ({', '.join(f'{r:.2f}' for r in pairs)})")
+    return value
+
+
+def print_overhead(best: dict, runs: dict) -> None:
     """The sum of the nodes' step times against the wall time, per kind of run."""
     print("  the runtime's own overhead: wall time against the sum of the nodes' step times")
     for (t, record), s in best.items():
@@ -243,9 +254,11 @@ def print_overhead(best: dict) -> None:
               f"wall / steps {wall / steps:4.2f}" + (
                   f", the runtime's share {1 - steps / wall:4.0%}" if t == "inproc" else
                   " (the agents step in parallel)"))
-    s = best["inproc", "none"]
-    print(target("inproc, recording off: wall / sum of step times",
-                 s["wall_time_s"] / sum(s["step_time_s"].values()), "<=", STEP_TARGET))
+    ratios = [s["wall_time_s"] / sum(s["step_time_s"].values()) for s in runs["inproc", "none"]]
+    print(f"    inproc recording none, wall / steps in each run: "
+          f"{', '.join(f'{r:.2f}' for r in ratios)}")
+    print(target("inproc, recording off: wall / sum of step times (median of the runs)",
+                 statistics.median(ratios), "<=", STEP_TARGET))
 
 
 def print_processes(best: dict) -> None:

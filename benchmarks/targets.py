@@ -19,5 +19,7 @@ def target(name: str, value: float, op: str, bound: float, fmt: str = ".2f",
            unit: str = "") -> str:
     """The target line of `value` against `op bound` (op >= or <=)."""
     ok = OPS[op](value, bound)
-    return (f"{PREFIX}{name}: {value:{fmt}}{unit} (target {op} {bound:{fmt}}{unit}) "
-            f"{verdict(ok)}")
+    shown = f"{value:{fmt}}"
+    if shown == f"{bound:{fmt}}" and value != bound:  # 0.846 against 0.85: say which side
+        shown = f"{value:.4g}"
+    return f"{PREFIX}{name}: {shown}{unit} (target {op} {bound:{fmt}}{unit}) {verdict(ok)}"

@@ -18,6 +18,8 @@ def test_a_target_line_says_value_bound_and_verdict():
     assert target("overhead", 26.1, "<=", 50.0, fmt=".1f", unit=" us") == (
         "TARGET overhead: 26.1 us (target <= 50.0 us) PASS")
     assert target("wall / steps", 1.3, "<=", 1.3).endswith("PASS")  # the bound is met
+    assert target("efficiency", 0.8462, ">=", 0.85) == (
+        "TARGET efficiency: 0.8462 (target >= 0.85) MISS")  # not "0.85 ... MISS"
     with pytest.raises(KeyError):
         target("x", 1.0, "<", 2.0)
 
