@@ -26,8 +26,9 @@ built, nothing is written). Each of these runs is launched from a fresh process 
   echo in another process; one-way legs and round trip / 2) on the idle machine and paced
   every 2 ms from its own processes alongside the probed run: how far the graph's own load
   slows every hop, raw or not. Callbacks are called as the bus's are (on Zenoh's thread).
-Runs of one kind are repeated `--repeat` times, interleaved: the RTF target takes the best
-run, the ratios the median over the repeats (each zenoh / inproc pair from one repeat).
+Runs of one kind are repeated `--repeat` times, interleaved (the order reversed every other
+repeat): the RTF target takes the best run, the ratios the median over the repeats (each
+zenoh / inproc pair from one repeat).
 
     .venv/bin/python benchmarks/graph_speed.py [--repeat N] [--duration S] [--pings N]
 """
@@ -203,7 +204,7 @@ def main() -> None:
         idle = raw_ping_pong(args.pings)
         runs: dict[tuple[str, str], list[dict]] = {kind: [] for kind in KINDS}
         for i in range(args.repeat):
-            for kind in KINDS:
+            for kind in KINDS if i % 2 == 0 else KINDS[::-1]:  # no kind always first
                 summary = fresh_run(*kind, args.duration, Path(tmp))
                 runs[kind].append(summary)
                 progress(f"run {i + 1}/{args.repeat} {kind[0]} recording {kind[1]}: RTF "
