@@ -23,7 +23,7 @@ SCRIPTS = [
     ("channel_speed.py", [], []),
     ("shim_overhead.py", [], ["--count", "500"]),
     ("graph_speed.py", ["--repeat", "3"], ["--duration", "10"]),
-    ("sweep_speed.py", [], []),
+    ("sweep_speed.py", [], ["--seeds", "4"]),
 ]
 VERDICT = re.compile(r"\b(PASS|MISS)\b")
 
@@ -46,7 +46,7 @@ def run(script: str, args: list[str]) -> tuple[int, list[str], float]:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true",
-                        help="fewer frames, messages and simulated seconds (about 2 min)")
+                        help="fewer frames, messages, seeds and simulated seconds")
     args = parser.parse_args()
     results = []
     for script, full, quick in SCRIPTS:

@@ -274,7 +274,8 @@ def print_processes(best: dict) -> None:
             step = f", steps {steps[name]:5.2f} s" if name in steps else (
                 f", steps {sum(steps.values()):5.2f} s (every node)" if kind[0] == "inproc"
                 else "")
-            print(f"    {name:10s} CPU {u['cpu_s']:5.2f} s{step}, peak RSS "
+            run = f" ({u['cpu_run_s']:4.2f} s after the start)" if "cpu_run_s" in u else ""
+            print(f"    {name:10s} CPU {u['cpu_s']:5.2f} s{run}{step}, peak RSS "
                   f"{u['max_rss_mb']:6.1f} MiB")
 
 

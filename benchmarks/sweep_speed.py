@@ -6,7 +6,7 @@ Prints runs per minute for each, the parallel efficiency (the 2-worker rate over
 against the sum of its runs' own wall times, from their summaries, over the workers;
 target <= 10 %), each with PASS/MISS.
 
-Run: .venv/bin/python benchmarks/sweep_speed.py [--repeat N]
+Run: .venv/bin/python benchmarks/sweep_speed.py [--repeat N] [--seeds N]
 """
 
 import argparse
@@ -43,7 +43,9 @@ def one_sweep(tmp: Path, workers: int, name: str) -> tuple[float, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeat", type=int, default=1, help="interleaved 1/2-worker pairs")
+    parser.add_argument("--seeds", type=int, default=SWEEP["seeds"], help="seeds per cell")
     args = parser.parse_args()
+    SWEEP["seeds"] = args.seeds
     with tempfile.TemporaryDirectory() as d:
         for k in range(args.repeat):
             one, over1 = one_sweep(Path(d), 1, f"one{k}")
