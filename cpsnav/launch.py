@@ -20,7 +20,7 @@ live status line (~4 Hz, `\\r`) on stderr shows sim time, real-time factor, loss
 monitor's state.
 
 Measurements in the summary (wall clock, never hashed): every run step_time_s (each node's
-seconds inside its steps; lockstep) and process_usage (per process: cpu_s, max_rss_mb; the
+seconds inside its steps) and process_usage (per process: cpu_s, max_rss_mb; the
 launcher's CPU counted from the run's start, an agent's and the recorder's over its life);
 inproc runs recorder_time_s (the wall time inside the recorder's calls); zenoh runs add
 startup_s and recorder_cpu_s; zenoh lockstep bus_hop_ms and bus_hop_ms_by_link (one-way

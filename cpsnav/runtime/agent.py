@@ -115,7 +115,7 @@ class Agent:
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
         self.stop = threading.Event()
         self.seq = dict.fromkeys(spec.outputs, 0)
-        self.step_s = 0.0  # lockstep: seconds inside the node's steps
+        self.step_s = 0.0  # seconds inside the node's steps
         block = zenoh.CongestionControl.BLOCK
         self.pubs = {
             leaf: session.declare_publisher(
@@ -327,7 +327,10 @@ class Agent:
             now = time.monotonic_ns()
             if due is not None and now >= due:
                 lateness.append(now - due)
-                for e in self.node.step(t_ns, inbox, self.rng):
+                start = perf_counter()
+                emits = self.node.step(t_ns, inbox, self.rng)
+                self.step_s += perf_counter() - start
+                for e in emits:
                     self._publish(e.port, t_ns, check_emit(self.name, self.spec, e).msg)
                 inbox = []
                 k += 1
@@ -350,8 +353,8 @@ class Agent:
             else:
                 self._drop(key, Rejected("type", f"{type(head).__name__} after the start"))
         report = {"node": self.name, "steps": k, "latency_ns": latency, "lateness_ns": lateness,
-                  "period_ns": period, "malformed_dropped": self.drops.counts,
-                  "node_drops": drop_counts(self.node)}
+                  "period_ns": period, "step_s": self.step_s, "usage": process_usage(),
+                  "malformed_dropped": self.drops.counts, "node_drops": drop_counts(self.node)}
         self.pubs["report"].put(wire.encode_report(report), attachment=wire.ReportHeader().pack())
 
     def _delivery(self, port: str, head: wire.EmitHeader, payload: bytes,

@@ -149,7 +149,8 @@ class _Recording:
 
 
 def _figures(graph: Graph, reports: dict[str, dict]) -> dict[str, Any]:
-    """Per-link latency and per-node step timing from the agents' reports."""
+    """Per-link latency, per-node step timing, step time and process usage from the agents'
+    reports."""
     latency = {}
     for e in graph.edges:
         samples = reports.get(e.dst_node, {}).get("latency_ns", {}).get(e.dst_port, [])
@@ -165,5 +166,7 @@ def _figures(graph: Graph, reports: dict[str, dict]) -> dict[str, Any]:
                        "malformed_dropped": sum(n for counts in r.get(
                            "malformed_dropped", {}).values() for n in counts.values())}
     return {"link_latency_ms": latency, "step_timing_ms": steps,
+            "step_time_s": {n: r.get("step_s") for n, r in sorted(reports.items())},
+            "process_usage": {n: r.get("usage") for n, r in sorted(reports.items())},
             "malformed_dropped": inbound.malformed_dropped(reports),
             "node_drops": inbound.reported_node_drops(reports)}
