@@ -88,8 +88,9 @@ def test_a_run_reports_its_step_times_and_processes(config):
     for summary in (inproc, zenoh):
         for name, usage in summary["process_usage"].items():
             assert usage["cpu_s"] > 0 and 10 < usage["max_rss_mb"] < 4000, name
-    for name in nodes:  # an agent's CPU holds its steps
-        assert zenoh["process_usage"][name]["cpu_s"] >= zenoh["step_time_s"][name] * 0.9, name
+    for name in nodes:  # an agent's CPU since the start is part of its life's
+        usage = zenoh["process_usage"][name]
+        assert 0 < usage["cpu_run_s"] < usage["cpu_s"], name
 
 
 def test_none_refuses_an_output_folder(config, tmp_path):
