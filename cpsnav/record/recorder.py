@@ -4,8 +4,11 @@ State: the open DIR/run.mcap, the content hash, the summary builder, per-topic c
 Inputs: every emit (node, port, t_ns, seq, msg, payload) and every edge decision.
 Outputs: DIR/run.mcap (all topics, fates, monitor signals, the scene, run metadata; log time =
 simulated time), DIR/summary.json at `finish`, `content_hash`, `status()`.
-Parameters: config.recording (depth_every_n, depth_scale, flush_s); `live_port`: also serve
-every message of run.mcap live to Foxglove on 127.0.0.1:live_port (cpsnav.record.live).
+Parameters: config.recording (mode, depth_every_n, depth_scale, flush_s). With mode `summary`
+or `none` no run.mcap is opened and nothing is encoded for it (the summary and content hash
+are built as in `full`); `none` is the launcher's business (it runs in a folder it removes).
+`live_port` (mode full only): also serve every message of run.mcap live to Foxglove on
+127.0.0.1:live_port (cpsnav.record.live).
 
 Topics: /<node>/<port> for every emit (so /sensor/frame holds the depth images, and
 /monitor/signals and /monitor/holds the monitor's samples and loss holds), /<node>/<port>/pose
@@ -96,6 +99,23 @@ class Recorder:
         self._lock = threading.Lock()
         self._hash = ContentHash()
         self._summary = SummaryBuilder()
+        self._channels: dict[tuple[str, str], int] = {}  # (node, port) -> channel id
+        self._poses: dict[tuple[str, str], int] = {}  # (node, port) of a Reference -> its pose's
+        self._fates = 0
+        self._ideal = frozenset(e.label for e in config.graph.edges if e.channel is None)
+        self._closed = False
+        self._fault_events = events(config.faults)  # those not written yet, in time order
+        self._out: mcap_out.McapOut | live.LiveOut | None = None  # run.mcap, in mode full only
+        self._last_flush = _clock()
+        if rec.mode == "full":
+            self._open(meta, live_port)
+        elif live_port is not None:
+            raise ValueError(f"a live view serves run.mcap's messages: recording.mode "
+                             f"{rec.mode!r} has none")
+
+    def _open(self, meta: dict[str, Any], live_port: int | None) -> None:
+        """Open run.mcap (and the live server) with the run's metadata and the scene."""
+        config = self.config
         server = None if live_port is None else live.LiveServer(live_port, live_topics(config))
         try:
             out = mcap_out.McapOut(open(self.mcap_path, "wb"))
@@ -104,12 +124,6 @@ class Recorder:
                 server.stop()
             raise
         self._out = out if server is None else live.LiveOut(out, server, frozenset({SCENE_TOPIC}))
-        self._channels: dict[tuple[str, str], int] = {}  # (node, port) -> channel id
-        self._poses: dict[tuple[str, str], int] = {}  # (node, port) of a Reference -> its pose's
-        self._fates = 0
-        self._ideal = frozenset(e.label for e in config.graph.edges if e.channel is None)
-        self._closed = False
-        self._fault_events = events(config.faults)  # those not written yet, in time order
         self._out.metadata(RUN_METADATA, {
             "config": config.model_dump_json(by_alias=True),
             "seed": str(config.run.seed),
@@ -139,28 +153,29 @@ class Recorder:
             self._check_open()
             self._hash.add_emit(t_ns, node, port, seq, data)
             self._summary.add_emit(t_ns, msg)
-            self._record(node, port, t_ns, seq, msg)
-            self._record_faults(t_ns)
-            self._maybe_flush()
+            if self._out is not None:
+                self._record(node, port, t_ns, seq, msg)
+                self._record_faults(t_ns)
+                self._maybe_flush()
 
     def on_fate(self, edge: str, record: FateRecord) -> None:
         with self._lock:
             self._check_open()
             text = self._hash.add_fate(record)
             self._summary.add_fate(record)
-            if edge not in self._ideal:
+            if self._out is not None and edge not in self._ideal:
                 channel = self._out.channel(FATES_TOPIC, mcap_out.FATE_SCHEMA)
                 self._out.write_fate(channel, round(record.t_send * 1e9), record, text,
                                      self._fates)
                 self._fates += 1
-            self._maybe_flush()
+                self._maybe_flush()
 
     # --- live and final --------------------------------------------------------------------
 
     def status(self) -> dict[str, Any]:
         """Sim time, losses and monitor state so far (also flushes the file when due)."""
         with self._lock:
-            if not self._closed:
+            if not self._closed and self._out is not None:
                 self._maybe_flush()
             return self._summary.status()
 
@@ -168,7 +183,8 @@ class Recorder:
         """Write everything recorded so far to the file now."""
         with self._lock:
             self._check_open()
-            self._out.flush()
+            if self._out is not None:
+                self._out.flush()
             self._last_flush = _clock()
 
     @property
@@ -188,12 +204,14 @@ class Recorder:
         check_timing(timing)
         with self._lock:
             self._check_open()
-            self._record_faults(round(float(timing["sim_time_s"]) * 1e9))
+            if self._out is not None:
+                self._record_faults(round(float(timing["sim_time_s"]) * 1e9))
             try:
                 summary = self._summary.build(self.config, status, error, timing,
                                               self._hash.hexdigest())
             finally:
-                self._out.close()  # a readable file whatever happens
+                if self._out is not None:
+                    self._out.close()  # a readable file whatever happens
                 self._hash.close()
                 self._closed = True
         write_json_atomic(self.summary_path, summary)
