@@ -49,6 +49,12 @@ class AzimuthGrid:
         b1 = math.ceil((hi - self.start) / self.step) + 1
         return min(max(b0, 0), self.count), min(max(b1, 0), self.count)
 
+    def inner_range(self, lo: float, hi: float) -> tuple[int, int]:
+        """The half-open bin range whose centres lie in [lo, hi] (finite bounds)."""
+        b0 = math.ceil((lo - self.start) / self.step)
+        b1 = math.floor((hi - self.start) / self.step) + 1
+        return min(max(b0, 0), self.count), min(max(b1, 0), self.count)
+
     def sees(self, lo: float, hi: float) -> bool:
         """Whether a bin centre may lie in [lo, hi] (shorter than pi, bounds possibly beyond
         +-pi) or in a full turn of it, one bin of slack each side."""
@@ -109,35 +115,30 @@ class FootprintSet:
         angles = np.arctan2(corners[..., 1], corners[..., 0])
         # Ray s * d meets edge line i at s = 1 / q_i, q_i = (n_i . d) / c_i: it enters through
         # the front edges (q > 0 needed for all) and leaves through the back edges (q > 0).
+        # Rows sorted front edges first, so that each reduction takes a slice.
+        order = np.argsort(~front, axis=1, kind="stable")
         scaled = normals / np.where(front, np.minimum(offsets, -1e-12), offsets)[..., None]
+        scaled = np.take_along_axis(scaled, order[..., None], axis=1)
         out = []
-        rows = zip(angles.tolist(), front.tolist(), strict=True)
-        for k, (corner_angles, facing) in enumerate(rows):
-            if all(facing):  # (a bounded polygon has an edge facing away)
+        rows = zip(angles.tolist(), front.sum(axis=1).tolist(), strict=True)
+        for k, (corner_angles, n_front) in enumerate(rows):
+            if n_front == 4:  # (a bounded polygon has an edge facing away)
                 continue
-            has_front = any(facing)
             lo, hi = min(corner_angles), max(corner_angles)
-            if not has_front:  # camera inside
-                lo, hi = -math.inf, math.inf
-            elif hi - lo >= math.pi:  # across +-pi, behind the robot: skipped if out of view
+            if n_front and hi - lo < math.pi:  # seen from outside, not across +-pi
+                b0, b1 = grid.inner_range(lo, hi)  # every centre ray here hits
+                if b0 < b1:
+                    q = scaled[k] @ grid.directions_t[:, b0:b1]  # (edges, bins)
+                    out.append(_hits_of(b0, q[:n_front].min(axis=0), q[n_front:].max(axis=0),
+                                        self.poly_heights[k]))
+                continue
+            if n_front:  # across +-pi, behind the robot: skipped if out of view
                 back_lo, back_hi = _span_from_zero(corner_angles)
                 if back_hi - back_lo < math.pi and not grid.sees(back_lo, back_hi):
                     continue
-                lo, hi = -math.inf, math.inf
-            b0, b1 = grid.bin_range(lo, hi)
-            if b0 >= b1:
-                continue
-            q = scaled[k] @ grid.directions_t[:, b0:b1]  # (edges, bins)
-            q_out = q[~front[k]].max(axis=0)
-            if has_front:
-                q_in = q[front[k]].min(axis=0)
-                hit = (q_in > 0) & (q_out <= q_in)
-            else:
-                q_in, hit = np.full(b1 - b0, np.inf), q_out > 0
-            if hit.any():
-                s_in = np.divide(1.0, q_in, out=np.full(b1 - b0, np.inf), where=hit)
-                s_out = np.divide(1.0, q_out, out=np.full(b1 - b0, -np.inf), where=hit)
-                out.append(_hits(b0, s_in, s_out, hit, self.poly_heights[k]))
+            hits = _cast_all_bins(scaled[k], n_front, grid, self.poly_heights[k])
+            if hits is not None:
+                out.append(hits)
         return out
 
     def _cast_circles(self, centres: np.ndarray, grid: AzimuthGrid) -> list[Hits]:
@@ -150,24 +151,47 @@ class FootprintSet:
         out = []
         for k, (mid, half_k, seen_from_outside) in enumerate(spans):
             lo, hi = mid - half_k, mid + half_k
-            if not seen_from_outside:
-                lo, hi = -math.inf, math.inf
-            elif lo <= -math.pi or hi >= math.pi:  # across +-pi: skipped if out of view
-                if not grid.sees(lo, hi):
-                    continue
-                lo, hi = -math.inf, math.inf
-            b0, b1 = grid.bin_range(lo, hi)
-            if b0 >= b1:
+            if seen_from_outside and -math.pi < lo and hi < math.pi:
+                b0, b1 = grid.inner_range(lo, hi)  # every centre ray here hits
+                if b0 < b1:
+                    p = centres[k] @ grid.directions_t[:, b0:b1]  # along the ray to the closest
+                    root = np.sqrt(np.abs(p * p - (dist[k] ** 2 - radii[k] ** 2)))
+                    out.append(_hits(b0, p - root, p + root, self.circle_heights[k]))
                 continue
-            p = centres[k] @ grid.directions_t[:, b0:b1]  # along the ray to the closest point
+            if seen_from_outside and not grid.sees(lo, hi):  # across +-pi, out of view
+                continue
+            p = centres[k] @ grid.directions_t
             q = p * p - (dist[k] ** 2 - radii[k] ** 2)
             root = np.sqrt(np.abs(q))
             hit = (q >= 0) & (p + root > 0)
             if hit.any():
                 s_in = np.where(hit, np.maximum(p - root, 0.0), np.inf)
                 s_out = np.where(hit, p + root, -np.inf)
-                out.append(_hits(b0, s_in, s_out, hit, self.circle_heights[k]))
+                out.append(_hits(0, s_in, s_out, self.circle_heights[k]))
         return out
+
+
+def _cast_all_bins(scaled: np.ndarray, n_front: int, grid: AzimuthGrid, height: float
+                   ) -> Hits | None:
+    """One polygon over every bin (camera inside it, or it spans +-pi), misses tested.
+    `scaled`: its q coefficients per edge, the n_front front edges first."""
+    q = scaled @ grid.directions_t
+    q_out = q[n_front:].max(axis=0)
+    if n_front:
+        q_in = q[:n_front].min(axis=0)
+        hit = (q_in > 0) & (q_out <= q_in)
+    else:  # camera inside: it enters at s = 0
+        q_in, hit = np.full(grid.count, np.inf), q_out > 0
+    if not hit.any():
+        return None
+    s_in = np.divide(1.0, q_in, out=np.full(grid.count, np.inf), where=hit)
+    s_out = np.divide(1.0, q_out, out=np.full(grid.count, -np.inf), where=hit)
+    return _hits(0, s_in, s_out, height)
+
+
+def _hits_of(b0: int, q_in: np.ndarray, q_out: np.ndarray, height: float) -> Hits:
+    """Hits from q_in, q_out of bins that all hit (s = 1 / q)."""
+    return _hits(b0, np.reciprocal(q_in), np.reciprocal(q_out), height)
 
 
 def _span_from_zero(angles: list[float]) -> tuple[float, float]:
@@ -176,8 +200,9 @@ def _span_from_zero(angles: list[float]) -> tuple[float, float]:
     return min(turned), max(turned)
 
 
-def _hits(b0: int, s_in: np.ndarray, s_out: np.ndarray, hit: np.ndarray, height: float) -> Hits:
+def _hits(b0: int, s_in: np.ndarray, s_out: np.ndarray, height: float) -> Hits:
+    """Hits over bins [b0, b0 + len(s_in)); a missed bin has s_in = inf, s_out = -inf."""
     return Hits(
         first=b0, s_in=s_in, s_out=s_out, height=height,
-        s_near=float(s_in.min()), s_far=float(s_out[hit].max()),
+        s_near=float(s_in.min()), s_far=float(s_out.max()),
     )
