@@ -1,27 +1,43 @@
-"""Speed of the sensor and the guidance against the issue's targets.
+"""Speed of the sensor's render and the guidance, as ratios to a memory-bound reference.
 
-Render: one 512 x 424 Kinect v2 frame among 10 obstacles (tall and short boxes, cylinders,
-walls), without noise and with axial noise (fresh normals from a Generator per frame, or a
-NoiseBank), and the sensor node's step (NoiseBank, uint16 millimetres out: `render_mm`);
-target median <= 2 ms. Guidance: depth frame to
-(v_d, w_d); target median <= 1 ms. Plain perf_counter loops, warm-up, median over N frames.
+Reference: one `np.take` gather of a 512 x 424 float32 frame from a 512-entry table (seeded
+random indices, into a preallocated frame), timed in the same process, interleaved with the
+measurement (gather, then the measured call; the reverse order on the next frame). Measured:
+`render_mm` with noise from a NoiseBank, as the sensor node calls it, per frame along a path
+through a scene; target median <= 2.5 x the gather's median (issue 15), on the 10-obstacle
+scene below (tall and short boxes, cylinders, walls) and on the Fig. 20 scene
+(configs/paper/fig20_burst_loss.yaml). For information: the render without noise, and the
+guidance on millimetre frames (`step_mm`, as the guidance node calls it).
+Clock: the thread's CPU time (time.thread_time), with one OpenCV thread as every agent of a
+run has (cpsnav.runtime.procs.SINGLE_THREADED): the machine's other load stays out of both
+figures (wall-clock medians on a shared 2-core machine swing by 2-4x between runs).
 
-    .venv/bin/python benchmarks/core_speed.py [--frames 200]
+    .venv/bin/python benchmarks/core_speed.py [--frames 300]
 """
 
 import argparse
 import math
 import statistics
 import time
+from pathlib import Path
 
+import cv2
 import numpy as np
 
-from cpsnav.config import Box, Cylinder, GuidanceConfig, RobotConfig, SensorConfig, Wall
+from cpsnav.config import (
+    Box,
+    Cylinder,
+    GuidanceConfig,
+    RobotConfig,
+    SensorConfig,
+    Wall,
+    load_scenario,
+)
 from cpsnav.guidance import Guidance
 from cpsnav.sensing import DepthCamera, NoiseBank
 
-RENDER_TARGET_MS = 2.0
-GUIDANCE_TARGET_MS = 1.0
+RENDER_TARGET = 2.5  # render_mm median / gather median
+FIG20 = Path(__file__).resolve().parents[1] / "configs" / "paper" / "fig20_burst_loss.yaml"
 
 SCENE = [
     Box(center=(1.5, 0.8), size=(0.4, 0.4)),
@@ -37,46 +53,72 @@ SCENE = [
 ]
 
 
-def poses(n: int) -> list[tuple[float, float, float]]:
-    """A gentle S-curve through the scene, so frames differ."""
-    return [(0.3 * k / n, 0.05 * math.sin(k / 7), 0.1 * math.sin(k / 11)) for k in range(n)]
+def poses(n: int, length: float) -> list[tuple[float, float, float]]:
+    """A gentle S-curve `length` metres along x, so frames differ."""
+    return [(length * k / n, 0.05 * math.sin(k / 7), 0.1 * math.sin(k / 11)) for k in range(n)]
 
 
-def median_ms(fn, args: list, warmup: int = 20) -> float:
+class Gather:
+    """The reference: one np.take of a full float32 frame from a 512-entry table."""
+
+    def __init__(self, shape: tuple[int, int]):
+        rng = np.random.default_rng(0)
+        self.table = rng.random(512, dtype=np.float32)
+        self.index = rng.integers(0, 512, size=shape)
+        self.out = np.empty(shape, np.float32)
+
+    def __call__(self, _arg: object) -> None:
+        np.take(self.table, self.index, out=self.out)
+
+
+def interleaved_medians(fn, args: list, reference, warmup: int = 20) -> tuple[float, float]:
+    """Median CPU seconds of fn(a) over args and of reference(a), timed alternately."""
     for a in args[:warmup]:
         fn(a)
-    times = []
-    for a in args:
-        t0 = time.perf_counter()
-        fn(a)
-        times.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(times)
+        reference(a)
+    times: tuple[list[float], list[float]] = ([], [])
+    for k, a in enumerate(args):
+        pair = ((0, fn), (1, reference)) if k % 2 else ((1, reference), (0, fn))
+        for slot, call in pair:
+            t0 = time.thread_time()
+            call(a)
+            times[slot].append(time.thread_time() - t0)
+    return statistics.median(times[0]), statistics.median(times[1])
+
+
+def report(name: str, fn, args: list, reference, target: float | None) -> None:
+    ms, ref_ms = (1e3 * t for t in interleaved_medians(fn, args, reference))
+    ratio = ms / ref_ms
+    verdict = "" if target is None else (
+        f"  target <= {target:.1f}  {'PASS' if ratio <= target else 'MISS'}")
+    print(f"{name:52s} {ms:6.3f} ms  gather {ref_ms:6.3f} ms  ratio {ratio:5.2f}{verdict}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=200)
+    parser.add_argument("--frames", type=int, default=300)
     n = parser.parse_args().frames
+    cv2.setNumThreads(1)
+    fig20 = load_scenario(FIG20)
+    print(f"frames per measurement: {n} (after warm-up); ratios: median / gather median")
+    for label, sensor, obstacles, path in (
+        ("10-obstacle scene", SensorConfig(), SCENE, poses(n, 0.3)),
+        ("Fig. 20 scene", fig20.sensor, list(fig20.world.obstacles), poses(n, 2.0)),
+    ):
+        camera = DepthCamera(sensor)
+        gather = Gather(camera.shape)
+        bank = NoiseBank(np.random.default_rng(1), frame_size=camera.shape[0] * camera.shape[1])
+        report(f"render_mm, noise (sensor node), {label}",
+               lambda p, c=camera, o=obstacles, b=bank: c.render_mm(p, o, b), path, gather,
+               RENDER_TARGET)
+        report(f"render, no noise, {label}", lambda p, c=camera, o=obstacles: c.render(p, o),
+               path, gather, None)
     camera = DepthCamera(SensorConfig())
     guidance = Guidance(GuidanceConfig(), camera, RobotConfig().width)
-    rng = np.random.default_rng(0)
-    path = poses(n)
-    bank = NoiseBank(np.random.default_rng(1))
-    clean = median_ms(lambda p: camera.render(p, SCENE), path)
-    fresh = median_ms(lambda p: camera.render(p, SCENE, rng), path)
-    banked = median_ms(lambda p: camera.render(p, SCENE, bank), path)
-    step = median_ms(lambda p: camera.render_mm(p, SCENE, bank), path)
-    frames = [camera.render(p, SCENE, rng) for p in path]
-    guide = median_ms(guidance.step, frames)
-    print(f"frames per measurement: {n} (after warm-up)")
-    for name, ms, target in (
-        ("render, 10 obstacles, no noise", clean, RENDER_TARGET_MS),
-        ("render, noise, fresh normals", fresh, RENDER_TARGET_MS),
-        ("render, noise, NoiseBank", banked, RENDER_TARGET_MS),
-        ("sensor step, render_mm", step, RENDER_TARGET_MS),
-        ("guidance, frame -> (v_d, w_d)", guide, GUIDANCE_TARGET_MS),
-    ):
-        print(f"{name:32s} median {ms:6.3f} ms  target {target:.1f} ms  ratio {ms / target:.2f}")
+    bank = NoiseBank(np.random.default_rng(2))
+    frames = [camera.render_mm(p, SCENE, bank) for p in poses(n, 0.3)]
+    report("guidance, step_mm, 10-obstacle scene", guidance.step_mm, frames,
+           Gather(camera.shape), None)
 
 
 if __name__ == "__main__":

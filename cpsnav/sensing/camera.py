@@ -17,10 +17,11 @@ is precomputed in the robot frame, with its azimuth bin (a fine grid, `azimuth_b
 the field of view), its horizontal norm |r_xy| (depth = s / |r_xy| for a hit at horizontal
 distance s) and the exact floor depth. A frame casts the footprints in 2D for the bins they
 span (s_in, s_out per bin) and composes the per-pixel minimum of floor and obstacles:
-- the obstacles tall enough to cover their bins' whole columns: one gather over the image
-  rectangle those bins can occupy;
+- the obstacles tall enough to cover their bins' whole columns: their s per bin (the minimum
+  where they overlap), one gather over the image rows they can reach;
 - any other (short, or seen from below the top): exactly, inside the image rectangle it can
-  occupy: near face below its top edge, its roof where the ray comes down onto it.
+  occupy (rows down to the last whose floor, in its outer column, lies beyond the obstacle's
+  nearest point): near face below its top edge, its roof where the ray comes down onto it.
 Rows whose floor ends before the nearest obstacle show only the floor: they take the floor
 depth, and its sigma_z for the noise, straight from the mount's precomputed maps.
 The azimuth grid is the only approximation: a pixel takes its bin centre's hit distance (with
@@ -87,7 +88,10 @@ class DepthCamera:
         self._tan_el_max = float(tan_el.max())
         # Per row bounds for the exact path (both monotone in v): steepest ray, farthest floor.
         self._row_min_tan = tan_el.min(axis=1)
-        self._row_max_floor_s = (self._floor * hnorm).max(axis=1)
+        floor_s = self._floor * hnorm  # the floor's horizontal distance per pixel
+        self._row_max_floor_s = floor_s.max(axis=1)
+        self._column_floor_s = -np.ascontiguousarray(floor_s.T)  # per column, rising in v
+        self._rows_up = int(np.count_nonzero(rz > 0))  # upward rays: the first rows
         # Bins rise right to left along each row; lines of equal azimuth are straight in the
         # image (vertical world lines), so a bin range's columns are widest at the end rows.
         self._bin_rtl = np.ascontiguousarray(self._bin[:, ::-1])
@@ -192,40 +196,22 @@ class DepthCamera:
 
     def _full_columns(self, full: list[Hits], top: np.ndarray) -> None:
         """Floor and the column-covering obstacles into `top`, the image's first rows:
-        depth = min(floor, s(bin) / |r_xy|), inside the columns their bins span."""
-        np.copyto(top, self._floor_capped[: len(top)])
+        depth = min(floor, s(bin) / |r_xy|), one gather over the rows they can reach (whole
+        rows: a contiguous index block, which np.take does not copy)."""
         # Rows whose floor ends before the nearest of these obstacles show only the floor.
         v1 = self._last_row_reaching(min(h.s_near for h in full)) if full else 0
+        np.copyto(top[v1:], self._floor_capped[v1 : len(top)])
         if v1 == 0:
             return
         col = self._column_s  # inf outside the bins being drawn
-        for u0, u1, group in self._column_groups(full, v1):
-            for hits in group:
-                seg = col[hits.first : hits.first + len(hits.s_in)]
-                np.minimum(seg, hits.s_in, out=seg)
-            block = (slice(0, v1), slice(u0, u1))
-            z = self._flat[0][: v1 * (u1 - u0)].reshape(v1, u1 - u0)
-            np.take(col, self._bin[block], out=z, mode="clip")  # bins are in range
-            for hits in group:
-                col[hits.first : hits.first + len(hits.s_in)] = np.inf
-            cv2.multiply(z, self._inv_hnorm[block], dst=z)
-            target = top[block]
-            cv2.min(z, target, dst=target)
-
-    def _column_groups(self, full: list[Hits], v1: int) -> list[tuple[int, int, list[Hits]]]:
-        """The obstacles in groups of overlapping column ranges over rows [0, v1):
-        (u0, u1, group), disjoint ranges; each holds all its group's pixels."""
-        spans = [(*self._columns(h.first, h.first + len(h.s_in), 0, v1), h) for h in full]
-        groups: list[tuple[int, int, list[Hits]]] = []
-        for u0, u1, hits in sorted(spans, key=lambda span: span[0]):
-            if u0 >= u1:
-                continue
-            if groups and u0 <= groups[-1][1]:
-                g0, g1, group = groups[-1]
-                groups[-1] = (g0, max(g1, u1), [*group, hits])
-            else:
-                groups.append((u0, u1, [hits]))
-        return groups
+        for hits in full:
+            seg = col[hits.first : hits.first + len(hits.s_in)]
+            np.minimum(seg, hits.s_in, out=seg)
+        z = self._flat[0][: v1 * self.config.width].reshape(v1, self.config.width)
+        np.take(col, self._bin[:v1], out=z, mode="clip")  # bins are in range (rows: contiguous)
+        col.fill(np.inf)
+        cv2.multiply(z, self._inv_hnorm[:v1], dst=z)
+        cv2.min(z, self._floor_capped[:v1], dst=top[:v1])
 
     def _columns(self, b0: int, b1: int, v0: int, v1: int) -> tuple[int, int]:
         """Columns [u0, u1) holding every pixel of rows [v0, v1) whose bin is in [b0, b1)."""
@@ -247,13 +233,19 @@ class DepthCamera:
         # Rows: from the steepest ray that can still pass above the base and meet the top ...
         tan_hi = rise / s_far if rise < 0 else rise / max(s_near, 1e-9)
         v0 = int(np.searchsorted(-self._row_min_tan, -tan_hi, side="left"))
-        # ... to the last row whose floor reaches beyond the obstacle's nearest point.
+        # ... to the last row whose floor reaches beyond the obstacle's nearest point ...
         v1 = self._last_row_reaching(s_near)
         if v0 >= v1:
             return
         b0, b1 = hits.first, hits.first + len(hits.s_in)
         u0, u1 = self._columns(b0, b1, v0, v1)
         if u0 >= u1:
+            return
+        # ... in the obstacle's columns, whose farthest floor is at the outer one (the margin
+        # covers float32 rounding: a pixel left out shows the floor either way).
+        reach = -s_near * (1 - 1e-6)
+        v1 = int(max(np.searchsorted(self._column_floor_s[u], reach) for u in (u0, u1 - 1)))
+        if v0 >= v1:
             return
         block = (slice(v0, v1), slice(u0, u1))
         col_in, col_out = self._column_in, self._column_out
@@ -265,7 +257,7 @@ class DepthCamera:
             cv2.multiply(z, self._inv_hnorm[block], dst=z)  # depth = s / |r_xy|
         col_in[b0:b1], col_out[b0:b1] = np.inf, -np.inf
         z_top = (rise * self._inv_rz[v0:v1, None]).astype(np.float32)  # the ray at top height
-        n_up = int(np.count_nonzero(self._rz[v0:v1] > 0))  # upward rows come first
+        n_up = min(max(self._rows_up - v0, 0), v1 - v0)  # upward rows come first
         up, dn = slice(0, n_up), slice(n_up, None)
         # upward rays: the near face, if they reach it below the top
         np.copyto(z_in[up], np.inf, where=z_in[up] > z_top[up])

@@ -90,6 +90,7 @@ class FootprintSet:
         self.normals = np.stack([edges[..., 1], -edges[..., 0]], axis=-1)  # outward
         self.offsets = np.einsum("pij,pij->pi", self.normals, self.vertices)
         self.poly_heights = [o.height for o in polys]
+        self._rows = np.arange(len(polys))[:, None]  # to sort each polygon's edges
         self.centres = np.array([o.center for o in circles], dtype=float).reshape(-1, 2)
         self.radii = np.array([o.radius for o in circles], dtype=float)
         self.circle_heights = [o.height for o in circles]
@@ -118,7 +119,7 @@ class FootprintSet:
         # Rows sorted front edges first, so that each reduction takes a slice.
         order = np.argsort(~front, axis=1, kind="stable")
         scaled = normals / np.where(front, np.minimum(offsets, -1e-12), offsets)[..., None]
-        scaled = np.take_along_axis(scaled, order[..., None], axis=1)
+        scaled = scaled[self._rows, order]
         out = []
         rows = zip(angles.tolist(), front.sum(axis=1).tolist(), strict=True)
         for k, (corner_angles, n_front) in enumerate(rows):
