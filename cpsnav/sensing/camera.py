@@ -99,7 +99,7 @@ class DepthCamera:
         self._lo, self._hi = float(lo), float(np.float32(config.max_range))
         self._ground = self._apply_range(self._floor_capped.copy())
         self._column_s = np.full(azimuth_bins, np.inf, dtype=np.float32)
-        self._flat = (np.empty(h * w, np.float32), np.empty(h * w, np.float32))  # scratch
+        self._flat = tuple(np.empty(h * w, np.float32) for _ in range(3))  # scratch
         self._metres = np.empty((h, w), np.float32)  # render_mm's frame before conversion
         self._column_in = np.full(azimuth_bins, np.inf, dtype=np.float32)
         self._column_out = np.full(azimuth_bins, -np.inf, dtype=np.float32)
@@ -251,7 +251,7 @@ class DepthCamera:
         col_in, col_out = self._column_in, self._column_out
         col_in[b0:b1], col_out[b0:b1] = hits.s_in, hits.s_out
         shape = (v1 - v0, u1 - u0)
-        z_in, z_out = (buf[: shape[0] * shape[1]].reshape(shape) for buf in self._flat)
+        z_in, z_out, roof = (buf[: shape[0] * shape[1]].reshape(shape) for buf in self._flat)
         for col, z in ((col_in, z_in), (col_out, z_out)):
             np.take(col, self._bin[block], out=z, mode="clip")  # bins are in range
             cv2.multiply(z, self._inv_hnorm[block], dst=z)  # depth = s / |r_xy|
@@ -261,10 +261,15 @@ class DepthCamera:
         up, dn = slice(0, n_up), slice(n_up, None)
         # upward rays: the near face, if they reach it below the top
         np.copyto(z_in[up], np.inf, where=z_in[up] > z_top[up])
-        # downward rays: the near face, or the roof if they come down onto it
-        cand = z_in[dn]
-        np.maximum(cand, z_top[dn], out=cand)
-        np.copyto(cand, np.inf, where=z_top[dn] > z_out[dn])
+        if n_up < shape[0]:
+            # downward rays: the near face, or the roof if they come down onto it; inf where
+            # they pass over the far edge (z_top > z_out: a penalty of inf, else 0, added)
+            cand, roof_dn = z_in[dn], roof[dn]
+            np.copyto(roof_dn, z_top[dn])
+            cv2.max(cand, roof_dn, dst=cand)
+            over = cv2.subtract(roof_dn, z_out[dn], dst=z_out[dn])
+            cv2.threshold(over, 0.0, np.inf, cv2.THRESH_BINARY, dst=over)
+            cv2.add(cand, over, dst=cand)
         target = depth[block]
         cv2.min(target, z_in, dst=target)
 
