@@ -8,6 +8,7 @@ from numpy.testing import assert_allclose
 
 from cpsnav.config import Box, Cylinder, SensorConfig, Wall
 from cpsnav.errors import ConfigError
+from cpsnav.geometry import footprint_polygon
 from cpsnav.sensing import (
     DepthCamera,
     NoiseBank,
@@ -153,6 +154,66 @@ def test_renderer_matches_exact_ray_cast(cam, obstacles):
     ref, stable = robust_pixels(CFG, pose, obstacles, cam._grid.step)
     depth = cam.render(pose, obstacles)
     assert np.mean(~stable) < 0.01
+    assert_allclose(depth[stable], ref[stable], rtol=RTOL, atol=0)
+
+
+def as_box(wall: Wall) -> Box:
+    """The box with a wall's footprint (cpsnav.geometry.wall_corners), for the reference."""
+    (x0, y0), (x1, y1) = wall.start, wall.end
+    return Box(
+        center=((x0 + x1) / 2, (y0 + y1) / 2), size=(math.hypot(x1 - x0, y1 - y0), wall.thickness),
+        yaw_deg=math.degrees(math.atan2(y1 - y0, x1 - x0)), height=wall.height,
+    )
+
+
+def random_scene(rng: np.random.Generator, pose) -> list:
+    """1-10 boxes, cylinders and walls around `pose`, most in the field of view, lower and
+    taller than the camera (0.45 m), none holding the camera."""
+    scene, count = [], rng.integers(1, 11)
+    while len(scene) < count:
+        spread = math.pi if rng.random() < 0.2 else math.radians(60)
+        bearing = pose[2] + rng.uniform(-spread, spread)
+        dist = rng.uniform(0.6, 5.0)
+        centre = (pose[0] + dist * math.cos(bearing), pose[1] + dist * math.sin(bearing))
+        height = float(rng.choice([0.15, 0.3, 0.44, 0.46, 0.6, 1.0, 2.0]))
+        kind = rng.integers(3)
+        if kind == 0:
+            size = (float(rng.uniform(0.1, 1.0)), float(rng.uniform(0.1, 1.0)))
+            ob = Box(center=centre, size=size, yaw_deg=float(rng.uniform(-90, 90)), height=height)
+        elif kind == 1:
+            ob = Cylinder(center=centre, radius=float(rng.uniform(0.05, 0.5)), height=height)
+        else:
+            end = (centre[0] + rng.uniform(-3, 3), centre[1] + rng.uniform(-3, 3))
+            ob = Wall(start=centre, end=(float(end[0]), float(end[1])), height=height)
+        if not holds_point(ob, pose[:2]):
+            scene.append(ob)
+    return scene
+
+
+def holds_point(ob, point, margin=0.05) -> bool:
+    if isinstance(ob, Cylinder):
+        return math.dist(ob.center, point) <= ob.radius + margin
+    corners = footprint_polygon(ob)
+    edges = np.roll(corners, -1, axis=0) - corners
+    outward = np.stack([edges[:, 1], -edges[:, 0]], axis=1)
+    outward /= np.linalg.norm(outward, axis=1, keepdims=True)
+    return bool(np.all(np.einsum("ij,ij->i", outward, np.asarray(point) - corners) <= margin))
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_renderer_matches_exact_ray_cast_on_random_scenes(cam, seed):
+    # The fast paths (tall obstacles in one gather, the exact path's cut rectangles, bins
+    # inside an angular span taken as hits) against the slow per-pixel 3D ray cast.
+    rng = np.random.default_rng(seed)
+    pose = (float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)), float(rng.uniform(-3, 3)))
+    scene = random_scene(rng, pose)
+    reference_scene = [as_box(ob) if isinstance(ob, Wall) else ob for ob in scene]
+    ref, stable = robust_pixels(CFG, pose, reference_scene, cam._grid.step)
+    depth = cam.render(pose, scene)
+    assert np.count_nonzero(depth != cam.render(pose, [])) > 5000  # obstacles in view
+    # Unstable: within half a bin of a vertical edge, or where the surface swaps (up to 10
+    # obstacles: many edges): < 3 %.
+    assert np.mean(~stable) < 0.03
     assert_allclose(depth[stable], ref[stable], rtol=RTOL, atol=0)
 
 
