@@ -151,15 +151,19 @@ class DepthCamera:
         """`render` into the float32 image `depth`; returns it."""
         pose = (float(pose[0]), float(pose[1]), float(pose[2]))
         hits = self._footprints(obstacles).cast(pose, self._grid)
-        # Rows [v1, height) show only the floor: it ends before the nearest obstacle.
-        v1 = self._last_row_reaching(min(h.s_near for h in hits)) if hits else 0
-        top, floor_rows = depth[:v1], slice(v1, None)
-        full, partial = [], []
+        full, exact = [], []
         for h in hits:
-            (full if self._covers_columns(h) else partial).append(h)
-        self._full_columns(full, top)
-        for h in partial:
-            self._draw_exact(depth, h)
+            if self._covers_columns(h):
+                full.append(h)
+            elif (block := self._exact_block(h)) is not None:
+                exact.append((h, block))
+        # Rows [v1, height) show only the floor: below every obstacle's rows.
+        v_full = self._last_row_reaching(min(h.s_near for h in full)) if full else 0
+        v1 = max([v_full, *(block[0].stop for _, block in exact)])
+        top, floor_rows = depth[:v1], slice(v1, None)
+        self._full_columns(full, v_full, top)
+        for h, block in exact:
+            self._draw_exact(depth, h, block)
         if rng is None or not self.config.noise:
             np.copyto(depth[floor_rows], self._floor_capped[floor_rows])
             return self._apply_range(depth)
@@ -194,12 +198,10 @@ class DepthCamera:
         s = hits.s_near if self._tan_el_max <= 0 else hits.s_far  # the worst case of s_in
         return hits.height - self.config.mount_height >= self._tan_el_max * s
 
-    def _full_columns(self, full: list[Hits], top: np.ndarray) -> None:
+    def _full_columns(self, full: list[Hits], v1: int, top: np.ndarray) -> None:
         """Floor and the column-covering obstacles into `top`, the image's first rows:
-        depth = min(floor, s(bin) / |r_xy|), one gather over the rows they can reach (whole
-        rows: a contiguous index block, which np.take does not copy)."""
-        # Rows whose floor ends before the nearest of these obstacles show only the floor.
-        v1 = self._last_row_reaching(min(h.s_near for h in full)) if full else 0
+        depth = min(floor, s(bin) / |r_xy|), one gather over the rows [0, v1) they can reach
+        (whole rows: a contiguous index block, which np.take does not copy)."""
         np.copyto(top[v1:], self._floor_capped[v1 : len(top)])
         if v1 == 0:
             return
@@ -226,8 +228,8 @@ class DepthCamera:
         """Rows [0, result) have a pixel whose floor lies beyond horizontal distance s."""
         return int(np.searchsorted(-self._row_max_floor_s, -s, side="right"))
 
-    def _draw_exact(self, depth: np.ndarray, hits: Hits) -> None:
-        """Min an obstacle into `depth` pixel-exactly inside the rectangle it can occupy."""
+    def _exact_block(self, hits: Hits) -> tuple[slice, slice] | None:
+        """The image rectangle an obstacle drawn exactly can occupy (None: nowhere)."""
         rise = hits.height - self.config.mount_height  # top edge relative to the camera
         s_near, s_far = hits.s_near, hits.s_far
         # Rows: from the steepest ray that can still pass above the base and meet the top ...
@@ -236,21 +238,24 @@ class DepthCamera:
         # ... to the last row whose floor reaches beyond the obstacle's nearest point ...
         v1 = self._last_row_reaching(s_near)
         if v0 >= v1:
-            return
-        b0, b1 = hits.first, hits.first + len(hits.s_in)
-        u0, u1 = self._columns(b0, b1, v0, v1)
+            return None
+        u0, u1 = self._columns(hits.first, hits.first + len(hits.s_in), v0, v1)
         if u0 >= u1:
-            return
+            return None
         # ... in the obstacle's columns, whose farthest floor is at the outer one (the margin
         # covers float32 rounding: a pixel left out shows the floor either way).
         reach = -s_near * (1 - 1e-6)
         v1 = int(max(np.searchsorted(self._column_floor_s[u], reach) for u in (u0, u1 - 1)))
-        if v0 >= v1:
-            return
-        block = (slice(v0, v1), slice(u0, u1))
+        return (slice(v0, v1), slice(u0, u1)) if v0 < v1 else None
+
+    def _draw_exact(self, depth: np.ndarray, hits: Hits, block: tuple[slice, slice]) -> None:
+        """Min an obstacle into `depth` pixel-exactly inside its `block` (_exact_block)."""
+        rise = hits.height - self.config.mount_height
+        v0, v1 = block[0].start, block[0].stop
+        b0, b1 = hits.first, hits.first + len(hits.s_in)
+        shape = (v1 - v0, block[1].stop - block[1].start)
         col_in, col_out = self._column_in, self._column_out
         col_in[b0:b1], col_out[b0:b1] = hits.s_in, hits.s_out
-        shape = (v1 - v0, u1 - u0)
         z_in, z_out, roof = (buf[: shape[0] * shape[1]].reshape(shape) for buf in self._flat)
         for col, z in ((col_in, z_in), (col_out, z_out)):
             np.take(col, self._bin[block], out=z, mode="clip")  # bins are in range
