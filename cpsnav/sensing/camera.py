@@ -41,8 +41,10 @@ from cpsnav.errors import ConfigError
 from cpsnav.sensing.noise import (
     NoiseBank,
     add_axial_noise,
+    axial_sigma,
     axial_sigma_map,
     standard_normals,
+    standard_normals_bound,
 )
 from cpsnav.sensing.raycast import AzimuthGrid, FootprintSet, Hits
 
@@ -104,6 +106,7 @@ class DepthCamera:
         self._column_in = np.full(azimuth_bins, np.inf, dtype=np.float32)
         self._column_out = np.full(azimuth_bins, -np.inf, dtype=np.float32)
         self._cache: tuple[tuple[Obstacle, ...], FootprintSet] = ((), FootprintSet([]))
+        self._dead_rows: dict[float, int] = {}  # per noise bound
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -160,25 +163,34 @@ class DepthCamera:
         # Rows [v1, height) show only the floor: below every obstacle's rows.
         v_full = self._last_row_reaching(min(h.s_near for h in full)) if full else 0
         v1 = max([v_full, *(block[0].stop for _, block in exact)])
-        top, floor_rows = depth[:v1], slice(v1, None)
-        self._full_columns(full, v_full, top)
+        self._full_columns(full, v_full, depth[:v1])
         for h, block in exact:
             self._draw_exact(depth, h, block)
-        if rng is None or not self.config.noise:
+        noisy = rng is not None and self.config.noise
+        if noisy:
+            bound = rng.bound if isinstance(rng, NoiseBank) else standard_normals_bound()
+        # Rows [dead, height) are invalid whatever they show: left out of the noise and range.
+        dead = self._dead_row(bound if noisy else 0.0)
+        depth[dead:] = 0.0
+        v1 = min(v1, dead)
+        top, floor_rows = depth[:v1], slice(v1, dead)
+        if not noisy:
             np.copyto(depth[floor_rows], self._floor_capped[floor_rows])
-            return self._apply_range(depth)
+            self._apply_range(depth[:dead])
+            return depth
         n = depth.size
         normals = rng.normals(n) if isinstance(rng, NoiseBank) else standard_normals(rng, n)
         normals = normals.reshape(depth.shape)
         scratch = self._flat[0].reshape(depth.shape)
         if v1 > 0:
             add_axial_noise(top, normals[:v1], scratch[:v1])
-        if v1 < depth.shape[0]:  # the floor's sigma_z is the mount's: computed once
+        if v1 < dead:  # the floor's sigma_z is the mount's: computed once
             add_axial_noise(
                 self._floor_capped[floor_rows], normals[floor_rows], scratch[floor_rows],
                 sigma=self._floor_sigma[floor_rows], out=depth[floor_rows],
             )
-        return self._apply_range(depth)
+        self._apply_range(depth[:dead])
+        return depth
 
     # --- composition --------------------------------------------------------------------
 
@@ -223,6 +235,16 @@ class DepthCamera:
         u0 = max(w - max(j1 for _, j1 in ends) - 1, 0)
         u1 = min(w - min(j0 for j0, _ in ends) + 1, w)
         return u0, u1
+
+    def _dead_row(self, bound: float) -> int:
+        """The first row whose floor lies below min_range by more than noise of `bound` sigma
+        can lift it (and 0.1 mm): it and every row below show 0 whatever surface they see
+        (any is nearer than the floor; z + sigma_z(z) * bound rises with z)."""
+        if bound not in self._dead_rows:
+            floor = self._floor_capped[:, 0].astype(float)  # per row; finite
+            lifted = floor + axial_sigma(floor) * bound
+            self._dead_rows[bound] = int(np.searchsorted(-lifted, -(self._lo - 1e-4)))
+        return self._dead_rows[bound]
 
     def _last_row_reaching(self, s: float) -> int:
         """Rows [0, result) have a pixel whose floor lies beyond horizontal distance s."""

@@ -43,6 +43,12 @@ def normal_table() -> np.ndarray:
     return table.astype(np.float32)
 
 
+@functools.cache
+def standard_normals_bound() -> float:
+    """The largest |normal| `standard_normals` can give (the table's last quantile)."""
+    return float(np.abs(normal_table()).max())
+
+
 def standard_normals(rng: np.random.Generator, n: int) -> np.ndarray:
     """`n` fresh draws of the discretised standard normal (float32), all from `rng`."""
     return np.take(normal_table(), rng.integers(0, 65536, size=n, dtype=np.uint16))
@@ -54,6 +60,7 @@ class NoiseBank:
     def __init__(self, rng: np.random.Generator, frames: int = 4, frame_size: int = KINECT_PIXELS):
         self._rng = rng
         self._bank = rng.standard_normal(frames * frame_size, dtype=np.float32)
+        self.bound = float(np.abs(self._bank).max())  # no window holds a larger |normal|
 
     def normals(self, n: int) -> np.ndarray:
         """`n` standard normals (a read-only view into the bank)."""
