@@ -7,7 +7,8 @@ measurement (gather, then the measured call; the reverse order on the next frame
 through a scene; target median <= 2.5 x the gather's median (issue 15), on the 10-obstacle
 scene below (tall and short boxes, cylinders, walls) and on the Fig. 20 scene
 (configs/paper/fig20_burst_loss.yaml). For information: the render without noise, and the
-guidance on millimetre frames (`step_mm`, as the guidance node calls it).
+guidance on millimetre frames (`step_mm`, as the guidance node calls it), and what rendering
+only the consumed pixels would cost (the guidance's ROI, the recorder's scaled frames).
 Clock: the thread's CPU time (time.thread_time), with one OpenCV thread as every agent of a
 run has (cpsnav.runtime.procs.SINGLE_THREADED): the machine's other load stays out of both
 figures (wall-clock medians on a shared 2-core machine swing by 2-4x between runs).
@@ -28,6 +29,7 @@ from cpsnav.config import (
     Box,
     Cylinder,
     GuidanceConfig,
+    RecordingConfig,
     RobotConfig,
     SensorConfig,
     Wall,
@@ -94,6 +96,32 @@ def report(name: str, fn, args: list, reference, target: float | None) -> None:
     print(f"{name:52s} {ms:6.3f} ms  gather {ref_ms:6.3f} ms  ratio {ratio:5.2f}{verdict}")
 
 
+def consumed(sensor: SensorConfig, obstacles: list, path: list, label: str) -> None:
+    """What rendering only the consumed pixels would cost (not built: README, Benchmarks):
+    the guidance's ROI every frame plus the recorder's scaled frame every n-th, each from a
+    camera cropped or scaled to those pixels, against the full render_mm, interleaved."""
+    roi = Guidance(GuidanceConfig(), DepthCamera(sensor), RobotConfig().width).roi
+    rec = RecordingConfig()
+    cropped = sensor.model_copy(update={
+        "width": roi.width, "height": roi.height, "cx": sensor.cx - roi.left,
+        "cy": sensor.cy - roi.top})
+    k = rec.depth_scale
+    scaled = sensor.model_copy(update={
+        "width": round(sensor.width * k), "height": round(sensor.height * k),
+        "fx": sensor.fx * k, "fy": sensor.fy * k, "cx": sensor.cx * k, "cy": sensor.cy * k})
+    full, part, small = (DepthCamera(c) for c in (sensor, cropped, scaled))
+    banks = [NoiseBank(np.random.default_rng(1), frame_size=c.shape[0] * c.shape[1])
+             for c in (full, part, small)]
+    whole, roi_only = interleaved_medians(lambda p: full.render_mm(p, obstacles, banks[0]), path,
+                                          lambda p: part.render_mm(p, obstacles, banks[1]))
+    recorded, _ = interleaved_medians(lambda p: small.render_mm(p, obstacles, banks[2]), path,
+                                      lambda p: None)
+    share = (roi_only + recorded / rec.depth_every_n) / whole
+    print(f"{'  only the consumed pixels, ' + label:52s} {share:5.2f} x the full "
+          f"render_mm (ROI {roi.width} x {roi.height}, every {rec.depth_every_n}th frame "
+          f"at scale {k}; not built)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=300)
@@ -113,6 +141,7 @@ def main() -> None:
                RENDER_TARGET)
         report(f"render, no noise, {label}", lambda p, c=camera, o=obstacles: c.render(p, o),
                path, gather, None)
+        consumed(sensor, obstacles, path, label)
     camera = DepthCamera(SensorConfig())
     guidance = Guidance(GuidanceConfig(), camera, RobotConfig().width)
     bank = NoiseBank(np.random.default_rng(2))
