@@ -4,13 +4,17 @@ Inputs: the obstacles (world frame, convex footprints: box and wall polygons, cy
 circles), the robot pose (x, y, theta) and the azimuth grid of the camera (robot frame,
 counter-clockwise from the heading). Outputs: per obstacle the azimuth bins it may span and,
 for each of those bins' centre rays, the horizontal entry and exit distances s_in, s_out
-(inf / -inf where the ray misses; s_in = 0 if the camera stands inside the footprint);
-obstacles outside every bin's reach are left out.
+(inf / -inf where the ray misses; s_in = 0 if the camera stands inside the footprint;
+s_out computed when first asked for); obstacles outside every bin's reach are left out.
 Parameters: none beyond the grid.
+Seen from outside and not across +-pi (the usual case), an obstacle takes exactly the bins
+whose centres lie inside its angular span, and each of them hits: no miss test.
 """
 
+import functools
 import math
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -64,14 +68,20 @@ class AzimuthGrid:
 
 @dataclass(frozen=True)
 class Hits:
-    """Ray-cast result of one obstacle over bins [first, first + len(s_in))."""
+    """Ray-cast result of one obstacle over bins [first, first + len(s_in)). The exit
+    distances s_out are computed when first asked for: only an obstacle drawn exactly (short,
+    or seen from below its top) needs them."""
 
     first: int
     s_in: np.ndarray
-    s_out: np.ndarray
     height: float
     s_near: float  # smallest s_in of the hit bins
-    s_far: float  # largest s_out of the hit bins
+    s_far: float  # at least the largest s_out of the hit bins (the farthest footprint point)
+    exits: Callable[[], np.ndarray] = field(repr=False)
+
+    @functools.cached_property
+    def s_out(self) -> np.ndarray:
+        return self.exits()
 
 
 class FootprintSet:
@@ -120,6 +130,7 @@ class FootprintSet:
         order = np.argsort(~front, axis=1, kind="stable")
         scaled = normals / np.where(front, np.minimum(offsets, -1e-12), offsets)[..., None]
         scaled = scaled[self._rows, order]
+        farthest = np.hypot(corners[..., 0], corners[..., 1]).max(axis=1).tolist()
         out = []
         rows = zip(angles.tolist(), front.sum(axis=1).tolist(), strict=True)
         for k, (corner_angles, n_front) in enumerate(rows):
@@ -130,8 +141,11 @@ class FootprintSet:
                 b0, b1 = grid.inner_range(lo, hi)  # every centre ray here hits
                 if b0 < b1:
                     q = scaled[k] @ grid.directions_t[:, b0:b1]  # (edges, bins)
-                    out.append(_hits_of(b0, q[:n_front].min(axis=0), q[n_front:].max(axis=0),
-                                        self.poly_heights[k]))
+                    s_in = np.reciprocal(q[:n_front].min(axis=0))
+                    out.append(Hits(
+                        b0, s_in, self.poly_heights[k], float(s_in.min()), farthest[k],
+                        exits=functools.partial(_exits, q[n_front:]),
+                    ))
                 continue
             if n_front:  # across +-pi, behind the robot: skipped if out of view
                 back_lo, back_hi = _span_from_zero(corner_angles)
@@ -157,7 +171,11 @@ class FootprintSet:
                 if b0 < b1:
                     p = centres[k] @ grid.directions_t[:, b0:b1]  # along the ray to the closest
                     root = np.sqrt(np.abs(p * p - (dist[k] ** 2 - radii[k] ** 2)))
-                    out.append(_hits(b0, p - root, p + root, self.circle_heights[k]))
+                    s_in = p - root
+                    out.append(Hits(
+                        b0, s_in, self.circle_heights[k], float(s_in.min()),
+                        float(dist[k] + radii[k]), exits=functools.partial(np.add, p, root),
+                    ))
                 continue
             if seen_from_outside and not grid.sees(lo, hi):  # across +-pi, out of view
                 continue
@@ -190,9 +208,9 @@ def _cast_all_bins(scaled: np.ndarray, n_front: int, grid: AzimuthGrid, height: 
     return _hits(0, s_in, s_out, height)
 
 
-def _hits_of(b0: int, q_in: np.ndarray, q_out: np.ndarray, height: float) -> Hits:
-    """Hits from q_in, q_out of bins that all hit (s = 1 / q)."""
-    return _hits(b0, np.reciprocal(q_in), np.reciprocal(q_out), height)
+def _exits(q_back: np.ndarray) -> np.ndarray:
+    """s_out of bins that all hit, from q of the back edges (s = 1 / q)."""
+    return np.reciprocal(q_back.max(axis=0))
 
 
 def _span_from_zero(angles: list[float]) -> tuple[float, float]:
@@ -204,6 +222,6 @@ def _span_from_zero(angles: list[float]) -> tuple[float, float]:
 def _hits(b0: int, s_in: np.ndarray, s_out: np.ndarray, height: float) -> Hits:
     """Hits over bins [b0, b0 + len(s_in)); a missed bin has s_in = inf, s_out = -inf."""
     return Hits(
-        first=b0, s_in=s_in, s_out=s_out, height=height,
-        s_near=float(s_in.min()), s_far=float(s_out.max()),
+        first=b0, s_in=s_in, height=height, s_near=float(s_in.min()),
+        s_far=float(s_out.max()), exits=lambda: s_out,
     )
