@@ -106,7 +106,7 @@ class DepthCamera:
         self._column_in = np.full(azimuth_bins, np.inf, dtype=np.float32)
         self._column_out = np.full(azimuth_bins, -np.inf, dtype=np.float32)
         self._cache: tuple[tuple[Obstacle, ...], FootprintSet] = ((), FootprintSet([]))
-        self._dead_rows: dict[float, int] = {}  # per noise bound
+        self._limits: dict[float, tuple[int, int, int]] = {}  # per noise bound
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -170,14 +170,13 @@ class DepthCamera:
         if noisy:
             bound = rng.bound if isinstance(rng, NoiseBank) else standard_normals_bound()
         # Rows [dead, height) are invalid whatever they show: left out of the noise and range.
-        dead = self._dead_row(bound if noisy else 0.0)
+        far, near, dead = self._row_limits(bound if noisy else 0.0)
         depth[dead:] = 0.0
         v1 = min(v1, dead)
         top, floor_rows = depth[:v1], slice(v1, dead)
         if not noisy:
             np.copyto(depth[floor_rows], self._floor_capped[floor_rows])
-            self._apply_range(depth[:dead])
-            return depth
+            return self._apply_range_rows(depth, v1, (far, near, dead))
         n = depth.size
         normals = rng.normals(n) if isinstance(rng, NoiseBank) else standard_normals(rng, n)
         normals = normals.reshape(depth.shape)
@@ -189,8 +188,7 @@ class DepthCamera:
                 self._floor_capped[floor_rows], normals[floor_rows], scratch[floor_rows],
                 sigma=self._floor_sigma[floor_rows], out=depth[floor_rows],
             )
-        self._apply_range(depth[:dead])
-        return depth
+        return self._apply_range_rows(depth, v1, (far, near, dead))
 
     # --- composition --------------------------------------------------------------------
 
@@ -236,15 +234,20 @@ class DepthCamera:
         u1 = min(w - min(j0 for j0, _ in ends) + 1, w)
         return u0, u1
 
-    def _dead_row(self, bound: float) -> int:
-        """The first row whose floor lies below min_range by more than noise of `bound` sigma
-        can lift it (and 0.1 mm): it and every row below show 0 whatever surface they see
-        (any is nearer than the floor; z + sigma_z(z) * bound rises with z)."""
-        if bound not in self._dead_rows:
-            floor = self._floor_capped[:, 0].astype(float)  # per row; finite
-            lifted = floor + axial_sigma(floor) * bound
-            self._dead_rows[bound] = int(np.searchsorted(-lifted, -(self._lo - 1e-4)))
-        return self._dead_rows[bound]
+    def _row_limits(self, bound: float) -> tuple[int, int, int]:
+        """(far, near, dead) for noise up to `bound` sigma: rows [0, far) may see beyond
+        max_range; floor rows from `near` on may come below min_range; rows [dead, height)
+        show 0 whatever surface they see. Any surface a pixel sees is nearer than its floor,
+        and z +- sigma_z(z) * bound rises with z, so the floor's bounds hold (with 0.1 mm)."""
+        if bound not in self._limits:
+            floor = self._floor_capped[:, 0].astype(float)  # per row, falling; finite
+            spread = axial_sigma(floor) * bound
+            self._limits[bound] = (
+                int(np.searchsorted(-(floor + spread), -(self._hi - 1e-4))),
+                int(np.searchsorted(-(floor - spread), -(self._lo + 1e-4))),
+                int(np.searchsorted(-(floor + spread), -(self._lo - 1e-4))),
+            )
+        return self._limits[bound]
 
     def _last_row_reaching(self, s: float) -> int:
         """Rows [0, result) have a pixel whose floor lies beyond horizontal distance s."""
@@ -299,6 +302,19 @@ class DepthCamera:
             cv2.add(cand, over, dst=cand)
         target = depth[block]
         cv2.min(target, z_in, dst=target)
+
+    def _apply_range_rows(self, depth: np.ndarray, v1: int, limits: tuple[int, int, int]
+                          ) -> np.ndarray:
+        """_apply_range, in the rows where it can change a pixel: beyond max_range only in
+        rows [0, far); below min_range among the obstacles' rows [0, v1) and the floor's from
+        `near` (rows [v1, near) show only the floor, within range)."""
+        far, near, dead = limits
+        far = min(far, dead)
+        cv2.threshold(depth[:far], self._hi, 0.0, cv2.THRESH_TOZERO_INV, dst=depth[:far])
+        for rows in ((slice(0, dead),) if near <= v1 else (slice(0, v1), slice(near, dead))):
+            if rows.start < rows.stop:
+                cv2.threshold(depth[rows], self._lo, 0.0, cv2.THRESH_TOZERO, dst=depth[rows])
+        return depth
 
     def _apply_range(self, depth: np.ndarray) -> np.ndarray:
         """Zero every pixel outside [min_range, max_range] (the Kinect's invalid value)."""
