@@ -367,6 +367,22 @@ def test_noise_equals_one_pass_over_the_clean_frame(pose):
     assert np.array_equal(noisy[valid], expected[valid])  # bit for bit
 
 
+@pytest.mark.parametrize("pose", POSES)
+def test_range_test_only_where_it_can_change_a_pixel(pose):
+    # The camera zeroes the bottom rows and runs the range test only in some rows (bounds from
+    # the floor and the bank's largest normal): the same frame as noise and range test over
+    # every pixel of the pre-range frame (a camera with wide limits gives it).
+    wide = DepthCamera(CFG.model_copy(update={"min_range": 0.01, "max_range": 50.0}))
+    scene = [*SCENE, Box(center=(0.6, 0.1), size=(0.1, 0.4), height=0.1)]  # at the bottom rows
+    expected = wide.render(pose, scene)
+    normals = NoiseBank(np.random.default_rng(9), frames=2).normals(expected.size)
+    add_axial_noise(expected, normals.reshape(expected.shape), np.empty_like(expected))
+    expected[(expected < CFG.min_range) | (expected > CFG.max_range)] = 0
+    noisy = DepthCamera(CFG).render(pose, scene, NoiseBank(np.random.default_rng(9), frames=2))
+    assert np.array_equal(noisy, expected)
+    assert np.count_nonzero(noisy[-60:]) > 0 and np.count_nonzero(noisy[-30:]) == 0
+
+
 def test_millimetres_round_half_to_even_and_saturate():
     edges = [0.0, 0.0005, 0.0015, 0.0025, 0.5, 4.5, 65.535, 65.5355, 70.0, -0.001, np.inf, -np.inf]
     rng = np.random.default_rng(4)

@@ -23,7 +23,10 @@ span (s_in, s_out per bin) and composes the per-pixel minimum of floor and obsta
   occupy (rows down to the last whose floor, in its outer column, lies beyond the obstacle's
   nearest point): near face below its top edge, its roof where the ray comes down onto it.
 Rows whose floor ends before the nearest obstacle show only the floor: they take the floor
-depth, and its sigma_z for the noise, straight from the mount's precomputed maps.
+depth, and its sigma_z for the noise, straight from the mount's precomputed maps. Any surface
+a pixel sees is nearer than its floor, so the floor also bounds where the range test can
+change a pixel (it runs only there) and which bottom rows are 0 whatever they show (the floor
+nearer than min_range by more than the noise source's largest normal can lift it).
 The azimuth grid is the only approximation: a pixel takes its bin centre's hit distance (with
 4096 bins over about 102 degrees: vertical edges within half a bin, 0.012 degrees; a face's
 depth within tan(azimuth) * step / 2 relative, at most about 2.7e-4 at the image corners).
@@ -310,7 +313,8 @@ class DepthCamera:
         `near` (rows [v1, near) show only the floor, within range)."""
         far, near, dead = limits
         far = min(far, dead)
-        cv2.threshold(depth[:far], self._hi, 0.0, cv2.THRESH_TOZERO_INV, dst=depth[:far])
+        if far > 0:
+            cv2.threshold(depth[:far], self._hi, 0.0, cv2.THRESH_TOZERO_INV, dst=depth[:far])
         for rows in ((slice(0, dead),) if near <= v1 else (slice(0, v1), slice(near, dead))):
             if rows.start < rows.stop:
                 cv2.threshold(depth[rows], self._lo, 0.0, cv2.THRESH_TOZERO, dst=depth[rows])
