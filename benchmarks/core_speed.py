@@ -11,9 +11,10 @@ guidance on millimetre frames (`step_mm`, as the guidance node calls it), and wh
 only the consumed pixels would cost (the guidance's ROI, the recorder's scaled frames).
 Clock: the thread's CPU time (time.thread_time), with one OpenCV thread as every agent of a
 run has (cpsnav.runtime.procs.SINGLE_THREADED): the machine's other load stays out of both
-figures (wall-clock medians on a shared 2-core machine swing by 2-4x between runs).
+figures (wall-clock medians on a shared 2-core machine swing by 2-4x between runs; `--clock
+wall` measures them so).
 
-    .venv/bin/python benchmarks/core_speed.py [--frames 300]
+    .venv/bin/python benchmarks/core_speed.py [--frames 300] [--clock cpu|wall]
 """
 
 import argparse
@@ -39,6 +40,8 @@ from cpsnav.guidance import Guidance
 from cpsnav.sensing import DepthCamera, NoiseBank
 
 RENDER_TARGET = 2.5  # render_mm median / gather median
+CLOCKS = {"cpu": time.thread_time, "wall": time.perf_counter}
+CLOCK = [CLOCKS["cpu"]]  # set from --clock
 FIG20 = Path(__file__).resolve().parents[1] / "configs" / "paper" / "fig20_burst_loss.yaml"
 
 SCENE = [
@@ -82,9 +85,9 @@ def interleaved_medians(fn, args: list, reference, warmup: int = 20) -> tuple[fl
     for k, a in enumerate(args):
         pair = ((0, fn), (1, reference)) if k % 2 else ((1, reference), (0, fn))
         for slot, call in pair:
-            t0 = time.thread_time()
+            t0 = CLOCK[0]()
             call(a)
-            times[slot].append(time.thread_time() - t0)
+            times[slot].append(CLOCK[0]() - t0)
     return statistics.median(times[0]), statistics.median(times[1])
 
 
@@ -125,10 +128,14 @@ def consumed(sensor: SensorConfig, obstacles: list, path: list, label: str) -> N
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=300)
-    n = parser.parse_args().frames
+    parser.add_argument("--clock", choices=sorted(CLOCKS), default="cpu",
+                        help="the thread's CPU time (default) or wall-clock time")
+    args = parser.parse_args()
+    n, CLOCK[0] = args.frames, CLOCKS[args.clock]
     cv2.setNumThreads(1)
     fig20 = load_scenario(FIG20)
-    print(f"frames per measurement: {n} (after warm-up); ratios: median / gather median")
+    print(f"frames per measurement: {n} (after warm-up), {args.clock} clock; "
+          "ratios: median / gather median")
     for label, sensor, obstacles, path in (
         ("10-obstacle scene", SensorConfig(), SCENE, poses(n, 0.3)),
         ("Fig. 20 scene", fig20.sensor, list(fig20.world.obstacles), poses(n, 2.0)),
