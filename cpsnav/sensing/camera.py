@@ -21,7 +21,9 @@ span (s_in, s_out per bin) and composes the per-pixel minimum of floor and obsta
   where they overlap), one gather over the image rows they can reach;
 - any other (short, or seen from below the top): exactly, inside the image rectangle it can
   occupy (rows down to the last whose floor, in its outer column, lies beyond the obstacle's
-  nearest point): near face below its top edge, its roof where the ray comes down onto it.
+  nearest point): near face below its top edge, its roof where the ray comes down onto it;
+  the rectangle's rows that descend too steeply to pass over the face anywhere take the face
+  in one gather, only the others test for the roof and for rays passing over.
 Rows whose floor ends before the nearest obstacle show only the floor: they take the floor
 depth, and its sigma_z for the noise, straight from the mount's precomputed maps. Any surface
 a pixel sees is nearer than its floor, so the floor also bounds where the range test can
@@ -93,6 +95,7 @@ class DepthCamera:
         self._tan_el_max = float(tan_el.max())
         # Per row bounds for the exact path (both monotone in v): steepest ray, farthest floor.
         self._row_min_tan = tan_el.min(axis=1)
+        self._column_tan_el = -np.ascontiguousarray(tan_el.T)  # per column, rising in v
         floor_s = self._floor * hnorm  # the floor's horizontal distance per pixel
         self._row_max_floor_s = floor_s.max(axis=1)
         self._column_floor_s = -np.ascontiguousarray(floor_s.T)  # per column, rising in v
@@ -279,16 +282,45 @@ class DepthCamera:
     def _draw_exact(self, depth: np.ndarray, hits: Hits, block: tuple[slice, slice]) -> None:
         """Min an obstacle into `depth` pixel-exactly inside its `block` (_exact_block)."""
         rise = hits.height - self.config.mount_height
+        (v0, v1), (u0, u1) = (block[0].start, block[0].stop), (block[1].start, block[1].stop)
+        b0, b1 = hits.first, hits.first + len(hits.s_in)
+        # Rows [v_face, v1) descend steeply enough to meet the near face below its top at any
+        # of the obstacle's distances (tan(elevation) <= rise / s_near, with a margin far
+        # beyond float32 rounding; steepest where |r_xy| is smallest): the face, nothing else.
+        if rise >= 0:
+            steep = 0.0  # any downward ray meets the face below its top
+        elif hits.s_near > 0:
+            steep = rise / hits.s_near * (1 + 1e-4)
+        else:  # camera inside: no such rows
+            steep = -math.inf
+        v_face = max(np.searchsorted(self._column_tan_el[u], -steep) for u in (u0, u1 - 1))
+        v_face = int(min(max(v_face, v0), v1))
+        self._column_in[b0:b1] = hits.s_in
+        if v_face < v1:
+            face = (slice(v_face, v1), block[1])
+            z = self._flat[0][: (v1 - v_face) * (u1 - u0)].reshape(v1 - v_face, u1 - u0)
+            np.take(self._column_in, self._bin[face], out=z, mode="clip")  # bins are in range
+            cv2.multiply(z, self._inv_hnorm[face], dst=z)  # depth = s / |r_xy|
+            cv2.min(depth[face], z, dst=depth[face])
+        if v0 < v_face:
+            self._draw_face_and_roof(depth, hits, (slice(v0, v_face), block[1]))
+        self._column_in[b0:b1] = np.inf
+
+    def _draw_face_and_roof(self, depth: np.ndarray, hits: Hits, block: tuple[slice, slice]
+                            ) -> None:
+        """The exact path's rows where a ray may meet the roof or pass over the obstacle
+        (`_column_in` holds the obstacle's s_in)."""
+        rise = hits.height - self.config.mount_height
         v0, v1 = block[0].start, block[0].stop
         b0, b1 = hits.first, hits.first + len(hits.s_in)
         shape = (v1 - v0, block[1].stop - block[1].start)
         col_in, col_out = self._column_in, self._column_out
-        col_in[b0:b1], col_out[b0:b1] = hits.s_in, hits.s_out
+        col_out[b0:b1] = hits.s_out
         z_in, z_out, roof = (buf[: shape[0] * shape[1]].reshape(shape) for buf in self._flat)
         for col, z in ((col_in, z_in), (col_out, z_out)):
             np.take(col, self._bin[block], out=z, mode="clip")  # bins are in range
             cv2.multiply(z, self._inv_hnorm[block], dst=z)  # depth = s / |r_xy|
-        col_in[b0:b1], col_out[b0:b1] = np.inf, -np.inf
+        col_out[b0:b1] = -np.inf
         z_top = (rise * self._inv_rz[v0:v1, None]).astype(np.float32)  # the ray at top height
         n_up = min(max(self._rows_up - v0, 0), v1 - v0)  # upward rows come first
         up, dn = slice(0, n_up), slice(n_up, None)
