@@ -173,10 +173,11 @@ class DepthCamera:
         for h, block in exact:
             self._draw_exact(depth, h, block)
         noisy = rng is not None and self.config.noise
+        bound = 0.0  # the largest |normal| the noise source can give
         if noisy:
             bound = rng.bound if isinstance(rng, NoiseBank) else standard_normals_bound()
         # Rows [dead, height) are invalid whatever they show: left out of the noise and range.
-        far, near, dead = self._row_limits(bound if noisy else 0.0)
+        far, near, dead = self._row_limits(bound)
         depth[dead:] = 0.0
         v1 = min(v1, dead)
         top, floor_rows = depth[:v1], slice(v1, dead)
