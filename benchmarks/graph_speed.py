@@ -35,6 +35,7 @@ zenoh / inproc pair from one repeat).
 
 import argparse
 import json
+import os
 import queue
 import signal
 import statistics
@@ -53,10 +54,13 @@ from targets import target
 from cpsnav.config import load_scenario
 from cpsnav.launch import run
 from cpsnav.zenoh_session import (
+    AUTH_ENV,
     close_quietly,
     endpoint,
+    env_credentials,
     free_port,
     loopback_config,
+    run_credentials,
     wait_for_liveliness,
 )
 
@@ -77,7 +81,7 @@ def _on_zenoh_thread(callback):
 def echo(ep: str, prefix: str) -> None:
     """The far end of the raw ping-pong: answer every ping from the callback with its
     arrival stamp and the pong's publication stamp."""
-    session = zenoh.open(loopback_config(connect=[ep]))
+    session = zenoh.open(loopback_config(connect=[ep], auth=env_credentials()))
     try:
         pub = session.declare_publisher(f"{prefix}/pong",
                                         congestion_control=zenoh.CongestionControl.BLOCK)
@@ -98,11 +102,18 @@ def echo(ep: str, prefix: str) -> None:
 def raw_ping_pong(n: int, size: int = 64, pause_s: float = 0.0,
                   stop: threading.Event | None = None) -> np.ndarray:
     """Rows (monotonic ns when sent, round trip / 2, ping leg, pong leg; latencies in ns) of a
-    raw Zenoh ping-pong: `n` pings (or until `stop` is set), `pause_s` between pings."""
+    raw Zenoh ping-pong: `n` pings (or until `stop` is set), `pause_s` between pings. Both
+    sessions authenticate with credentials of their own, as a run's do."""
+    with run_credentials() as auth:
+        return _ping_pong(n, size, pause_s, stop, auth)
+
+
+def _ping_pong(n: int, size: int, pause_s: float, stop: threading.Event | None,
+               auth: Path) -> np.ndarray:
     ep, prefix = endpoint(free_port()), f"bench/{time.monotonic_ns()}"
-    session = zenoh.open(loopback_config(listen=[ep]))
+    session = zenoh.open(loopback_config(listen=[ep], auth=auth))
     child = subprocess.Popen([sys.executable, __file__, "--echo", ep, prefix],
-                             stdin=subprocess.PIPE)
+                             stdin=subprocess.PIPE, env={**os.environ, AUTH_ENV: str(auth)})
     try:
         if not wait_for_liveliness(session, f"{prefix}/alive/echo", 30.0):
             raise RuntimeError("the echo process did not come up")

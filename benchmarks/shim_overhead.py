@@ -14,6 +14,7 @@ beyond Zenoh's own hop is p50(shim) - p50(relay); target <= 50 us.
 
 import argparse
 import json
+import os
 import shutil
 import struct
 import subprocess
@@ -32,7 +33,15 @@ sys.path.insert(0, str(ROOT))
 
 from targets import target  # noqa: E402
 
-from cpsnav.zenoh_session import TokenWatch, endpoint, free_port, open_session  # noqa: E402
+from cpsnav.zenoh_session import (  # noqa: E402
+    AUTH_ENV,
+    TokenWatch,
+    endpoint,
+    env_credentials,
+    free_port,
+    open_session,
+    run_credentials,
+)
 
 MODES = ("direct", "relay", "shim")
 WARMUP = 0xFFFFFFFF
@@ -48,7 +57,7 @@ def run_sub(prefix: str, port: int, count: int, timeout_s: float) -> int:
     done = threading.Event()
     token = {}
 
-    with open_session(listen=[endpoint(port)]) as session:
+    with open_session(listen=[endpoint(port)], auth=env_credentials()) as session:
 
         def on_sample(sample) -> None:
             now = time.monotonic_ns()
@@ -72,7 +81,7 @@ def run_sub(prefix: str, port: int, count: int, timeout_s: float) -> int:
 
 def run_relay(prefix: str, port: int) -> int:
     """Republish every sample of in/relay on out/relay, until stdin closes."""
-    with open_session(connect=[endpoint(port)]) as session:
+    with open_session(connect=[endpoint(port)], auth=env_credentials()) as session:
         pub = session.declare_publisher(f"{prefix}/out/relay")
         sub = session.declare_subscriber(f"{prefix}/in/relay", lambda s: pub.put(s.payload))
         token = session.liveliness().declare_token(f"{prefix}/ready/relay")
@@ -82,8 +91,9 @@ def run_relay(prefix: str, port: int) -> int:
     return 0
 
 
-def _spawn(args: list[str], **kw) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, *args], cwd=ROOT, text=True, **kw)
+def _spawn(args: list[str], auth: Path, **kw) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, *args], cwd=ROOT, text=True,
+                            env={**os.environ, AUTH_ENV: str(auth)}, **kw)
 
 
 def _stats(values: list[float]) -> tuple[float, float]:
@@ -92,6 +102,13 @@ def _stats(values: list[float]) -> tuple[float, float]:
 
 
 def orchestrate(count: int, period_s: float) -> int:
+    """Every session of the benchmark (the shim's too) authenticates with credentials of its
+    own, as a run's do."""
+    with run_credentials() as auth:
+        return _orchestrate(count, period_s, auth)
+
+
+def _orchestrate(count: int, period_s: float, auth: Path) -> int:
     prefix = f"bench/shim{uuid.uuid4().hex[:8]}"
     port = free_port()
     tmp = Path(tempfile.mkdtemp(prefix="shim_bench_"))
@@ -110,14 +127,15 @@ def orchestrate(count: int, period_s: float) -> int:
     )  # fmt: skip
     me = str(Path(__file__).resolve())
     common = ["--prefix", prefix, "--port", str(port)]
-    sub = _spawn([me, "--role", "sub", *common, "--count", str(count)], stdout=subprocess.PIPE)
+    sub = _spawn([me, "--role", "sub", *common, "--count", str(count)], auth,
+                 stdout=subprocess.PIPE)
     time.sleep(0.5)  # the subscriber is the hub: let it listen first
-    relay = _spawn([me, "--role", "relay", *common], stdin=subprocess.PIPE)
+    relay = _spawn([me, "--role", "relay", *common], auth, stdin=subprocess.PIPE)
     shim = _spawn(["-m", "channel.shim", "--config", str(cfg), "--log-level", "WARNING"],
-                  stdout=subprocess.DEVNULL)  # fmt: skip
+                  auth, stdout=subprocess.DEVNULL)  # fmt: skip
     procs = [sub, relay, shim]
     try:
-        with open_session(connect=[endpoint(port)]) as session:
+        with open_session(connect=[endpoint(port)], auth=auth) as session:
             keys = [f"{prefix}/out/direct", f"{prefix}/in/relay", f"{prefix}/in/shim"]
             pubs = [session.declare_publisher(k) for k in keys]
             pad = bytes(PAYLOAD - FRAME.size)
