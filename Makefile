@@ -4,12 +4,12 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 OUT ?= out
 
-.PHONY: demo test bench lint clean
+.PHONY: demo test bench lint clean docker-image docker-test
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev,dask,deploy]'
+	$(PY) -m pip install -q -e '.[dev,dask,deploy,live]'
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -19,12 +19,17 @@ test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(PY) -m pytest -q
 
+# every benchmark, then one table of all their targets (PASS/MISS); BENCH=--quick for a short one
 bench: $(STAMP)
-	$(PY) benchmarks/core_speed.py
-	$(PY) benchmarks/channel_speed.py
-	$(PY) benchmarks/shim_overhead.py
-	$(PY) benchmarks/graph_speed.py
-	$(PY) benchmarks/sweep_speed.py
+	$(PY) benchmarks/bench_all.py $(BENCH)
+
+# the image, offline on a debootstrap base if need be (docker/README.md); dockerd is started
+# when none answers and stopped afterwards. `make test` runs the docker tests too.
+docker-image: $(STAMP)
+	$(PY) docker/build.py
+
+docker-test: $(STAMP)
+	$(PY) -m pytest -q tests/test_docker.py tests/test_docker_compose.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -6,7 +6,9 @@ summary.json out.
 config.run.mode. The resolved config goes to `<out_dir>/config.json` (any run can be replayed
 from it). The run is written into `<out_dir>.partial-<run id>` and renamed to out_dir once its
 summary is written; an out_dir that holds a run is replaced only with `overwrite`
-(cpsnav.rundir).
+(cpsnav.rundir). config.recording.mode `summary` leaves run.mcap out; `none` writes nothing:
+the run's files (config.json for the agents, logs, summary.json) live in a temporary folder
+that is removed at the end, and out_dir must be None.
 inproc: every node and the recorder in this process (cpsnav.runtime.inproc). zenoh: the
 recorder runs in its own process
 (`python -m agents.recorder`), and every node in one of its own (`python -m agents.node
@@ -15,24 +17,30 @@ runs at once never hear each other; only the run's own processes, which hold its
 are on its bus (cpsnav.runtime.zenoh_run). An agent that dies, Ctrl-C (SIGINT) or SIGTERM end
 the run with status "aborted" and an error naming the cause; what was recorded is kept. A
 live status line (~4 Hz, `\\r`) on stderr shows sim time, real-time factor, losses and the
-monitor's state.
+monitor's state. `live_port`: the recorder also serves the run to Foxglove on
+127.0.0.1:live_port (cpsnav.record.live), the URL said on stderr before the run starts.
 
-A run over several hosts (the scenario's `deployment:` section, a cpsnav.api.Hosts given): every
-session of the run is a client of the router (`deployment.router` or `Hosts.connect`); the
-launcher starts the recorder and the nodes of its own host group, each other group's nodes
-are started on their host (`cpsnav agent NAME --run RUN_ID`) under the same run id, and the
-run waits for all of them (`deployment.ready_timeout_s`). The run id is `Hosts.run_id`, or a
-new one, printed with the command that starts a remote agent.
+A run over several hosts (the scenario's `deployment:` section, a cpsnav.api.Hosts given):
+every session of the run is a client of the router (`deployment.router` or `Hosts.connect`);
+the launcher starts the recorder and the nodes of its own host group, each other group's
+nodes are started on their host (`cpsnav agent NAME --run RUN_ID`) under the same run id,
+and the run waits for all of them (`deployment.ready_timeout_s`). The run id is
+`Hosts.run_id`, or a new one, printed with the command that starts a remote agent.
 
-Measurements in the summary (wall clock, never hashed): zenoh runs add startup_s and
-recorder_cpu_s; zenoh lockstep bus_hop_ms and bus_hop_ms_by_link (one-way latency of each
-batch to each downstream agent), agent_busy_s and, with `probe`, raw_hop_ms(_by_link) and
-raw_hop_malformed_dropped; zenoh realtime link_latency_ms, step_timing_ms and
-control_period_jitter_ms; every run node_drops (what nodes dropped themselves, cpsnav.node).
+Measurements in the summary (wall clock, never hashed): every run step_time_s (each node's
+seconds inside its steps) and process_usage (per process: cpu_s, max_rss_mb; the
+launcher's CPU counted from the run's start, an agent's and the recorder's over its life);
+inproc runs recorder_time_s (the wall time inside the recorder's calls); zenoh runs add
+startup_s and recorder_cpu_s; zenoh lockstep bus_hop_ms and bus_hop_ms_by_link (one-way
+latency of each batch to each downstream agent), agent_busy_s and, with `probe`,
+raw_hop_ms(_by_link) and raw_hop_malformed_dropped; zenoh realtime link_latency_ms,
+step_timing_ms and control_period_jitter_ms; every run node_drops (what nodes dropped
+themselves, cpsnav.node).
 """
 
 import secrets
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -44,10 +52,11 @@ from cpsnav.deploy.tls import check_secure
 from cpsnav.errors import ConfigError, Interrupted
 from cpsnav.graph import Graph
 from cpsnav.nodes import node_factory
-from cpsnav.record import Recorder
+from cpsnav.record import Recorder, live
 from cpsnav.record.recorder_process import RecorderProcess
 from cpsnav.runtime import signals, wire
 from cpsnav.runtime.shm import SegmentLog
+from cpsnav.runtime.stats import cpu_s, process_usage
 from cpsnav.zenoh_session import check_credentials
 
 STATUS_EVERY_S = 0.25
@@ -115,27 +124,49 @@ class StatusLine:
             self.enabled = False
 
 
-def run(config: ScenarioConfig, out_dir: Path, status: bool = True,
-        probe: bool = False, overwrite: bool = False, hosts=None) -> dict[str, Any]:
+def run(config: ScenarioConfig, out_dir: Path | None, status: bool = True,
+        probe: bool = False, overwrite: bool = False,
+        live_port: int | None = None, hosts=None) -> dict[str, Any]:
     """Run the scenario; write run.mcap and summary.json into out_dir; return the summary.
     The run is written into a partial folder beside out_dir and moved into place once its
     summary is written (cpsnav.rundir); ConfigError before anything starts if out_dir holds
-    a run and `overwrite` is not given. `probe` (Zenoh, lockstep): the agents send a raw
+    a run and `overwrite` is not given, or if recording.mode is `none` and out_dir is given
+    (or not `none` and out_dir is None). `probe` (Zenoh, lockstep): the agents send a raw
     Zenoh probe before each batch, and the summary gives their one-way latency beside the
-    bus hops' (benchmarks/graph_speed.py). `hosts` (a cpsnav.api.Hosts): how to join a run
-    over several hosts (the scenario's deployment); ConfigError (a plain link off loopback without
-    `insecure`, cpsnav.deploy.tls.check_secure) before
-    anything starts if it cannot be."""
+    bus hops' (benchmarks/graph_speed.py). `live_port`: serve the run live to Foxglove
+    (ConfigError before anything starts if foxglove-sdk is missing, the port is taken or
+    recording.mode is not `full`). `hosts` (a cpsnav.api.Hosts): how to join a run over
+    several hosts (the scenario's deployment); ConfigError before anything starts if it
+    cannot be (e.g. a plain link off loopback without `insecure`,
+    cpsnav.deploy.tls.check_secure)."""
+    if live_port is not None:
+        if config.recording.mode != "full":
+            raise ConfigError(f"a live view serves run.mcap's messages: recording.mode "
+                              f"{config.recording.mode} records none (use full)")
+        live.check_available(live_port)
+    graph, factory = node_factory(config)
+    run_id = (hosts and hosts.run_id) or secrets.token_hex(16)  # the key prefix cpsnav/<id>
+    routed = _routed(config, hosts, run_id)
+    if config.recording.mode == "none":
+        if out_dir is not None:
+            raise ConfigError(f"{out_dir}: recording.mode none writes nothing; give no "
+                              f"output folder")
+        with tempfile.TemporaryDirectory(prefix="cpsnav-run-") as scratch:
+            previous = signals.install()
+            try:
+                return _record(config, graph, factory, Path(scratch), run_id, status, probe,
+                               None, routed)
+            finally:
+                signals.restore(previous)
+    if out_dir is None:
+        raise ConfigError(f"recording.mode {config.recording.mode} needs an output folder")
     out_dir = Path(out_dir)
     rundir.check_free(out_dir, overwrite)
-    graph, factory = node_factory(config)
-    run_id = (hosts and hosts.run_id) or secrets.token_hex(16)  # the key prefix cpsnav/<run id>
-    routed = _routed(config, hosts, run_id)
     with rundir.Staging(out_dir, run_id) as stage:
         previous = signals.install()
         try:
             summary = _record(config, graph, factory, stage.path, run_id, status, probe,
-                              routed)
+                              live_port, routed)
             stage.commit(overwrite)  # signals still held: the run is moved in whole
         finally:
             signals.restore(previous)
@@ -170,7 +201,8 @@ def _routed(config: ScenarioConfig, hosts, run_id: str):
 
 
 def _record(config: ScenarioConfig, graph: Graph, factory, out_dir: Path, run_id: str,
-            status: bool, probe: bool, routed=None) -> dict[str, Any]:
+            status: bool, probe: bool, live_port: int | None,
+            routed=None) -> dict[str, Any]:
     """Run the scenario into out_dir (config.json, run.mcap, summary.json); the summary.
     SIGINT and SIGTERM (installed by the caller) are held from the shutdown on. `routed`:
     a run over several hosts (cpsnav.runtime.zenoh_run.Routed)."""
@@ -178,13 +210,18 @@ def _record(config: ScenarioConfig, graph: Graph, factory, out_dir: Path, run_id
     config_path = out_dir / "config.json"  # every run's: `cpsnav verify DIR` replays it
     write_bytes_atomic(config_path, config.model_dump_json(by_alias=True, indent=2).encode())
     if config.run.transport == "inproc":
-        recorder = Recorder(out_dir, config, meta)
+        recorder = Recorder(out_dir, config, meta, live_port)
     else:
-        recorder = RecorderProcess(RECORDER_COMMAND, out_dir, config_path, meta)
+        live_args = [] if live_port is None else ["--live-port", str(live_port)]
+        recorder = RecorderProcess([*RECORDER_COMMAND, *live_args], out_dir, config_path, meta)
+    if live_port is not None:
+        sys.stderr.write(f"live view: {live.url(live_port)} (Foxglove: open a connection, "
+                         f"Foxglove WebSocket; layout {live.LAYOUT})\n")
     line = StatusLine(recorder, config.run.duration_s, status)
     timing: dict[str, Any] = {"mode": config.run.mode, "transport": config.run.transport,
                               "run_id": run_id}
     outcome = ("aborted", "did not start")
+    cpu_start = cpu_s()
     segments = None  # zenoh: the shared-memory segments its processes map
     try:
         if config.run.transport == "inproc":
@@ -209,6 +246,8 @@ def _record(config: ScenarioConfig, graph: Graph, factory, out_dir: Path, run_id
         line.close()
         timing.setdefault("sim_time_s", recorder.status().get("sim_time_s", 0.0))
         timing.setdefault("wall_time_s", time.monotonic() - line.start)
+        timing["process_usage"] = {**timing.get("process_usage", {}),
+                                   "launcher": process_usage(cpu_start)}
         summary = recorder.finish(outcome[0], outcome[1], timing)
         if segments is not None:  # every process of the run has stopped now
             segments.remove()
@@ -229,6 +268,8 @@ def _run_inproc(graph: Graph, factory, mode: str, recorder, line: StatusLine,
     timing["sim_time_s"] = result.sim_time_s
     timing["wall_time_s"] = result.wall_time_s
     timing["node_drops"] = result.node_drops
+    timing["step_time_s"] = result.step_time_s
+    timing["recorder_time_s"] = result.sink_time_s
     if graph.faults:
         timing["fault_rejected"] = result.fault_rejected
         timing["fault_missed_steps"] = result.fault_missed_steps

@@ -3,7 +3,8 @@
 Everything is validated before anything starts: a config error, a malformed --expect, a
 path no summary has or an --out that holds a run (without --overwrite) exits with status 2
 and names the file, the field path and the value (or the folder and the flag); a run that
-does not complete, or whose expectations fail (a table says which), exits 1. A scenario
+does not complete, or whose expectations fail (a table says which), exits 1. `--live` or
+`--live-port N` also serve the run to Foxglove on 127.0.0.1 (cpsnav.record.live). A scenario
 with a deployment over several hosts joins the router (--connect, --auth, --insecure, --run:
 cpsnav.cli.hosts).
 """
@@ -16,8 +17,9 @@ from cpsnav import api
 from cpsnav.cli import out_folder
 from cpsnav.cli.config import add_set
 from cpsnav.cli.hosts import add_bus_flags, credentials
+from cpsnav.config import RECORD_MODES
 from cpsnav.errors import ConfigError
-from cpsnav.record import expect
+from cpsnav.record import expect, live
 
 RUN_FIELDS = ("seed", "mode", "transport", "duration_s")  # flags applied after every --set
 
@@ -36,7 +38,7 @@ def _monitor_line(mon: dict) -> str:
     return f"monitor: {_fmt(mon.get('loss_hold_count'))} loss holds; failed: {checks or '?'}"
 
 
-def format_summary(summary: dict, out_dir: Path) -> str:
+def format_summary(summary: dict, out_dir: Path | None) -> str:
     """The few lines `cpsnav run` prints at the end (missing fields show as `?`)."""
     mon = summary.get("monitor") or {}
     lines = [
@@ -54,8 +56,16 @@ def format_summary(summary: dict, out_dir: Path) -> str:
             f", late {_fmt(link.get('late'))})"
         )
     lines.append(f"content_hash {summary.get('content_hash')}")
-    lines.append(f"out {out_dir}")
+    lines.append(f"out {out_dir}" if out_dir is not None
+                 else "out: none (recording.mode none: nothing written)")
     return "\n".join(lines)
+
+
+def _port(text: str) -> int:
+    port = int(text)
+    if not 1 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"{text} is no port (1-65535)")
+    return port
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -65,14 +75,23 @@ def _run(args: argparse.Namespace) -> int:
                                      if args.expect_file else ())]
     expectations = expect.parse_all(texts)
     expect.check(expectations, config)  # before anything starts: exit 2
-    out_dir = out_folder(args.out) if args.out else out_folder(str(api.default_out(config)),
-                                                                "output folder")
+    record = args.record or config.recording.mode
+    if record == "none":
+        if args.out:
+            raise ConfigError(f"--out {args.out}: --record none writes nothing; give no --out")
+        out_dir = None
+    else:
+        out_dir = out_folder(args.out) if args.out else out_folder(
+            str(api.default_out(config)), "output folder")
+    live_port = args.live_port if args.live_port is not None else (
+        live.DEFAULT_PORT if args.live else None)
     if args.auth and config.deployment is None:
         raise ConfigError(f"--auth {args.auth}: a run on one host makes its own credentials; "
                           f"only a deployment over several hosts is given them")
     auth = None if config.deployment is None else credentials(args)
     hosts = api.Hosts(args.connect, args.run, auth, args.insecure)
-    summary = api.run(config, out_dir, status=True, overwrite=args.overwrite, hosts=hosts)
+    summary = api.run(config, out_dir, record=record, status=True, overwrite=args.overwrite,
+                      live_port=live_port, hosts=hosts)
     print(format_summary(summary.data, out_dir))
     if not expectations:
         return 0 if summary.completed else 1
@@ -90,9 +109,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, metavar="S", dest="duration_s",
                    help="override run.duration_s")
     p.add_argument("--out", help="output folder (default: out/runs/<name>-seed<seed>)")
+    p.add_argument("--record", choices=RECORD_MODES,
+                   help="override recording.mode: full (config.json, run.mcap, summary.json; "
+                        "the default), summary (no run.mcap: no frame encoded for it), none "
+                        "(nothing written; the summary printed). The summary and content "
+                        "hash are the same in every mode")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the run already in the output folder (once the new run is "
                         "written; without it, an occupied folder exits 2)")
+    p.add_argument("--live", action="store_true",
+                   help=f"serve the run live to Foxglove on ws://{live.HOST}:{live.DEFAULT_PORT} "
+                        f"(layout {live.LAYOUT}; needs the live extra)")
+    p.add_argument("--live-port", type=_port, metavar="N",
+                   help="as --live, on port N of 127.0.0.1")
     add_set(p)
     add_bus_flags(p, "a deployment over several hosts: the router, tcp/HOST:PORT (default: "
                      "deployment.router)")

@@ -3,7 +3,8 @@
 `RecorderProcess(command, out_dir, config_path, meta)` starts the recorder process (the
 launcher's `command`: `python -m agents.recorder`, whose body is `main` here) and is a
 Sink with the Recorder's `status()`, `flush()` and `finish()`; the process runs the
-Recorder (cpsnav.record.recorder) on what it receives:
+Recorder (cpsnav.record.recorder) on what it receives (with `--live-port N` it also serves
+the recording live to Foxglove, cpsnav.record.live):
 - Sink calls (realtime: the hub's relay makes them) only queue: a writer thread ships them
   in batches down the process's stdin (pickle protocol 5, payloads as out-of-band buffers,
   so a depth frame is written once, never re-encoded);
@@ -45,6 +46,7 @@ from cpsnav.node import final_progress
 from cpsnav.runtime import inbound, wire
 from cpsnav.runtime.inbound import Drops
 from cpsnav.runtime.procs import SINGLE_THREADED, describe_exit
+from cpsnav.runtime.stats import process_usage
 
 STATUS_EVERY_S = 0.25
 NICE = 5  # the process's niceness increment: recording yields to the simulation
@@ -395,7 +397,9 @@ def serve(recorder, config, meta: dict[str, Any], inp, out) -> int:
                     _reply(out, {"flushed": call[1], "status": recorder.status()})
                 elif kind == "finish":
                     _, status, error, timing = call
-                    timing = {**timing, "recorder_cpu_s": time.process_time()}
+                    timing = {**timing, "recorder_cpu_s": time.process_time(),
+                              "process_usage": {**timing.get("process_usage", {}),
+                                                "recorder": process_usage()}}
                     if bus is not None and bus.stop_ns is not None:
                         timing["emits_after_stop"] = bus.after_stop
                     if bus is not None and bus.drops.counts:
@@ -423,6 +427,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--config", required=True, type=Path, help="the resolved config (JSON)")
     p.add_argument("--meta", default="{}", help="run metadata (a JSON object)")
+    p.add_argument("--live-port", type=int, help="also serve the recording live to Foxglove on "
+                                                  "127.0.0.1:PORT (cpsnav.record.live)")
     args = p.parse_args(argv)
     from cpsnav.config import ScenarioConfig
     from cpsnav.record.recorder import Recorder
@@ -430,5 +436,5 @@ def main(argv: list[str] | None = None) -> int:
     os.nice(NICE)
     config = ScenarioConfig.model_validate_json(args.config.read_text())
     meta = json.loads(args.meta)
-    recorder = Recorder(args.out, config, meta)
+    recorder = Recorder(args.out, config, meta, args.live_port)
     return serve(recorder, config, meta, sys.stdin.buffer.raw, sys.stdout.buffer)

@@ -19,7 +19,9 @@ subscriber to the batches of each upstream node, its publishers, then the liveli
   batch (a node no other node waits on reads the bulks). A `stop` carrying a stop time T (an
   interrupt) makes T the run's end: it runs its steps up to T, publishes its last bulk
   (also when it was already past T) and goes on as at the end. When it has run its last
-  step it publishes a report (the one-way latency of every batch it received, its compute time).
+  step it publishes a report (the one-way latency of every batch it received, its compute
+  time, the time inside the node's steps (perf_counter around each), its CPU seconds (over
+  its life, and since the start: cpu_run_s) and peak RSS).
 - `--probe` (lockstep, for benchmarks/graph_speed.py): before each batch the agent also puts
   a raw 8-byte stamp on the same session (cpsnav.runtime.wire PROBE), and its report gives
   the one-way latency of its upstream nodes' probes beside that of their batches.
@@ -42,6 +44,7 @@ import signal
 import threading
 import time
 from pathlib import Path
+from time import perf_counter
 
 import numpy as np
 import zenoh
@@ -54,6 +57,7 @@ from cpsnav.node import NS_PER_S, Delivery, Node, NodeSpec, check_emit, drop_cou
 from cpsnav.runtime import inbound, wire
 from cpsnav.runtime.inbound import Drops, MessageCheck
 from cpsnav.runtime.peer import PeerSchedule
+from cpsnav.runtime.stats import cpu_s, process_usage
 from cpsnav.seeding import named_rng
 from cpsnav.zenoh_session import (
     TokenWatch,
@@ -114,6 +118,7 @@ class Agent:
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
         self.stop = threading.Event()
         self.seq = dict.fromkeys(spec.outputs, 0)
+        self.step_s = 0.0  # seconds inside the node's steps
         block = zenoh.CongestionControl.BLOCK
         self.pubs = {
             leaf: session.declare_publisher(
@@ -201,6 +206,7 @@ class Agent:
     def run_lockstep(self, sched: PeerSchedule) -> None:
         hops: dict[str, list[int]] = {up: [] for up in sched.progress}
         busy = 0
+        cpu_start = cpu_s()
         bulk = Pending()
         started = False  # upstream batches may come before the start: they are kept
         while not self.stop.is_set() and not sched.finished:
@@ -217,6 +223,7 @@ class Agent:
                     hops[wire.split_key(key)[0]].append(arrival - head.sent_ns)
             elif isinstance(head, wire.StartHeader):
                 started = self._wait_peers(sched.downstream)
+                cpu_start = cpu_s()
             elif isinstance(head, wire.StopHeader):
                 try:
                     stop_ns = inbound.stop_time(head, sched.end_ns)
@@ -232,7 +239,9 @@ class Agent:
             chunks, items, fates = bulk.take(sched.progress_ns)  # stopped ahead of the stop
             self._send("bulk", chunks, sched.progress_ns, items, fates)
         report = {"node": self.name, "steps": sched.next, "hop_ns": hops, "busy_ns": busy,
-                  "probe_ns": self.probe_ns, "probes_malformed": self.probes_malformed,
+                  "step_s": self.step_s, "probe_ns": self.probe_ns,
+                  "usage": {**process_usage(), "cpu_run_s": cpu_s() - cpu_start},
+                  "probes_malformed": self.probes_malformed,
                   "malformed_dropped": self.drops.counts, "node_drops": drop_counts(self.node),
                   "fault_rejected": sched.rejected, "fault_missed_steps": missed_steps(
                       {self.name: self.node})}
@@ -278,7 +287,10 @@ class Agent:
         begin = time.monotonic_ns()
         items, chunks = [], []
         for t_ns, inbox in steps:
-            for e in self.node.step(t_ns, inbox, self.rng):
+            start = perf_counter()
+            emits = self.node.step(t_ns, inbox, self.rng)
+            self.step_s += perf_counter() - start
+            for e in emits:
                 check_emit(self.name, self.spec, e)
                 data = encode(e.msg)
                 seq = self.seq[e.port]
@@ -320,7 +332,10 @@ class Agent:
             now = time.monotonic_ns()
             if due is not None and now >= due:
                 lateness.append(now - due)
-                for e in self.node.step(t_ns, inbox, self.rng):
+                start = perf_counter()
+                emits = self.node.step(t_ns, inbox, self.rng)
+                self.step_s += perf_counter() - start
+                for e in emits:
                     self._publish(e.port, t_ns, check_emit(self.name, self.spec, e).msg)
                 inbox = []
                 k += 1
@@ -350,8 +365,8 @@ class Agent:
             else:
                 self._drop(key, Rejected("type", f"{type(head).__name__} after the start"))
         report = {"node": self.name, "steps": k, "latency_ns": latency, "lateness_ns": lateness,
-                  "period_ns": period, "malformed_dropped": self.drops.counts,
-                  "node_drops": drop_counts(self.node)}
+                  "period_ns": period, "step_s": self.step_s, "usage": process_usage(),
+                  "malformed_dropped": self.drops.counts, "node_drops": drop_counts(self.node)}
         self.pubs["report"].put(wire.encode_report(report), attachment=wire.ReportHeader().pack())
 
     def _delivery(self, port: str, head: wire.EmitHeader, payload: bytes,
