@@ -1,7 +1,6 @@
 # Fig. 20 over containers: a Zenoh router, one container per node of the graph, and the
 # launcher (`cpsnav run`, with the recorder) writing run.mcap to a host folder.
-# NEEDS the router/agent commands (`cpsnav router`, `cpsnav agent`, `cpsnav run --connect`),
-# which are not on this branch yet: see docker/README.md.
+# The router and agent commands: README, "Deploying on several machines".
 #
 #   python docker/build.py                       # the image `cpsnav` (CPSNAV_IMAGE to change)
 #   docker-compose -f docker/compose.yaml run --rm launcher   # starts the others first
