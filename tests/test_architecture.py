@@ -24,17 +24,21 @@ CMD = "controller.cmd->plant.cmd"
 # command's stamp, Reference the controller's errors and command, the monitor emits every
 # plant step and a LossHold per loss hold; and the fuzzy speed's input (guidance.speed_input)
 # changed the courses of fig18-21 and two_obstacles. Issue 13 added faults/controller_restart.
+# Issue 15's compiled render (sensing/kernel.py) changed every scenario with a depth camera:
+# sigma_z in plain float32 operations instead of cv2.addWeighted (fused multiply-adds in its
+# vector body, not in its scalar tail) moves a pixel by 1 mm in about 1 frame of 180
+# (two_obstacles: 5 pixels in 901 frames); the noise-free frames are bit for bit the same.
 PINNED = {
-    "controller_restart": "f70fa2046aea5e97de2272d3843a4bf124d67cb4ddd4076ea4cdaedd3e124ab5",
-    "fig18_no_loss": "2068cd07226f1610c5506ed1acb26c7eed3ff705aa90c38dbe2c1aeadfec5959",
-    "fig19_random_loss": "c4c9319eeb7f32c50459fa0b1a866455e0748611879814a1e708cf05bd7067b1",
-    "fig20_burst_loss": "7dfc7b8656d918b756d9ba376883d7b1a560bc424db82da89de16b96028822f9",
-    "fig21_comparison": "e14e068c1fd1b2b776dcc37e966dc4e608505348047efe74d080650ee78f9120",
+    "controller_restart": "0d717387d8baca8d5dc9d82fd2c53643be80d2c0bba160940f4ecb785d50fc82",
+    "fig18_no_loss": "eab85707d9ebdb6c7180d0f9fac50f891c4a5095f97b6ea74a54a960e2a54dea",
+    "fig19_random_loss": "5097043ed02febbfa13bb7d73526a73d3ef59ea7773c3e768d85dd4ee203c20d",
+    "fig20_burst_loss": "06033b581c236ae650ba8f480a251ffb49bf7aec14a6752280ae1854aaf228de",
+    "fig21_comparison": "a5d441654b44fff4c70f5b1441278459ecd877599398dffd3c2d69432cb16870",
     "section7_circle": "f14790548bd6af6acfd2b41b773f616c3e4a68325b5cd62606198bfd98ae747e",
     "section7_line": "a5d032a6f578861e90e70d0df43ee980bdfe988eb8c8b9be435b1c8ee15914c2",
     "section7_random": "8832ba33ea5c6934b7619e5ffe6f31ea9d83e25fab5791357b09d42f971563c7",
     "section7_setpoint": "008edc6e3d4165e7f75697fad79a8349c2554553ea34dfdc8d211aaa409fc008",
-    "two_obstacles": "03a3d8db93218e5f9a4c318e057a702dbc3f1427e6a2a8ab122c5a015fdc2680",
+    "two_obstacles": "d3581950edc25c74f50084657853fcac5584187b4d951b70432705eee1db317f",
 }
 
 

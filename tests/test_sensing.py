@@ -360,7 +360,7 @@ def test_noise_equals_one_pass_over_the_clean_frame(pose):
     clean = cam.render(pose, SCENE)
     expected = clean.copy()
     normals = NoiseBank(np.random.default_rng(9), frames=2).normals(clean.size)
-    add_axial_noise(expected, normals.reshape(clean.shape), np.empty_like(clean))
+    add_axial_noise(expected, normals.reshape(clean.shape))
     noisy = cam.render(pose, SCENE, NoiseBank(np.random.default_rng(9), frames=2))
     valid = clean > 0
     assert np.mean(valid) > 0.9
@@ -376,7 +376,7 @@ def test_range_test_only_where_it_can_change_a_pixel(pose):
     scene = [*SCENE, Box(center=(0.6, 0.1), size=(0.1, 0.4), height=0.1)]  # at the bottom rows
     expected = wide.render(pose, scene)
     normals = NoiseBank(np.random.default_rng(9), frames=2).normals(expected.size)
-    add_axial_noise(expected, normals.reshape(expected.shape), np.empty_like(expected))
+    add_axial_noise(expected, normals.reshape(expected.shape))
     expected[(expected < CFG.min_range) | (expected > CFG.max_range)] = 0
     noisy = DepthCamera(CFG).render(pose, scene, NoiseBank(np.random.default_rng(9), frames=2))
     assert np.array_equal(noisy, expected)

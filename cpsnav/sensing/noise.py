@@ -1,8 +1,8 @@
 """Axial depth noise of the Kinect v2 (Fankhauser et al., ICAR 2015).
 
 State: none (NoiseBank: its bank and Generator). Inputs: a depth map z (metres, camera z) and
-standard normals n per pixel. Output: the map with z + sigma_z(z) * n, in place (or into a
-given array; sigma_z may come precomputed, as the camera's floor map does).
+standard normals n per pixel. Output: the map with z + sigma_z(z) * n (the camera adds it in
+its compiled pass, kernel.py; `add_axial_noise` is the same in numpy, in place).
 Parameters: sigma_z [mm] = 1.5 - 0.5 z + 0.3 z^2 (z in m; the angle term is left out).
 
 Drawing the normals (217k per frame; Generator.standard_normal takes about 2 ms, the whole
@@ -22,7 +22,6 @@ the camera skips the range test where no noise within it can move a pixel out of
 import functools
 from statistics import NormalDist
 
-import cv2
 import numpy as np
 
 SIGMA_COEFFS_M = (1.5e-3, -0.5e-3, 0.3e-3)  # sigma_z = c0 + c1 z + c2 z^2, metres
@@ -74,26 +73,8 @@ class NoiseBank:
         return view
 
 
-def axial_sigma_map(depth: np.ndarray, out: np.ndarray) -> np.ndarray:
-    """sigma_z(depth) per pixel into `out` (float32 arrays of one shape); returns `out`."""
-    c0, c1, c2 = SIGMA_COEFFS_M
-    cv2.multiply(depth, depth, dst=out)
-    cv2.addWeighted(out, c2, depth, c1, c0, dst=out)
-    return out
-
-
-def add_axial_noise(
-    depth: np.ndarray,
-    normals: np.ndarray,
-    scratch: np.ndarray,
-    sigma: np.ndarray | None = None,
-    out: np.ndarray | None = None,
-) -> None:
-    """out = depth + sigma_z(depth) * normals (float32 arrays of one shape; `out` defaults to
-    `depth`: in place). `sigma`: sigma_z(depth) if already known, else computed in `scratch`."""
-    if sigma is None:
-        sigma = axial_sigma_map(depth, scratch)
-    out = depth if out is None else out
-    product = scratch if out is depth else out
-    cv2.multiply(sigma, normals, dst=product)
-    cv2.add(depth, product, dst=out)
+def add_axial_noise(depth: np.ndarray, normals: np.ndarray) -> None:
+    """depth += sigma_z(depth) * normals in place (float32 arrays of one shape), in float32
+    operations in the order the camera's kernel (kernel.py) takes them: its reference."""
+    c0, c1, c2 = (np.float32(c) for c in SIGMA_COEFFS_M)
+    depth += ((c2 * depth + c1) * depth + c0) * normals

@@ -1,0 +1,93 @@
+"""The per-pixel pass of a depth frame, compiled: compose, noise, range test, output format.
+
+State: none (numba keeps the compiled code on disk, `cache=True`: a process compiles once per
+machine, later ones load it).
+Inputs (camera.py prepares them): per row the capped floor depth and 1 / r_z; per pixel the
+azimuth bin and 1 / |r_xy|; per bin the nearest s of the column-covering obstacles (inf where
+none) and the rows [0, v_full) they can reach; the obstacles drawn exactly, one row of
+`blocks` each (v0, v_face, v1, u0, u1, b0, b1, offset: their image rectangle, the first row
+that meets only the near face, their bins and where their s_in, s_out start in the packed
+arrays) with their top's height above the camera (`rise`); standard normals per pixel (none:
+no noise); the range limits lo < z <= hi; `dead`: rows from it on are 0 whatever they show.
+Output: the frame in float32 metres or in uint16 millimetres, written into `out`.
+One row at a time in a buffer of one row: the frame is one pass over memory. Float32 IEEE
+operations in a fixed order, no fastmath, one thread: a frame depends neither on the CPU's
+vector width nor on a thread count.
+"""
+
+import numpy as np
+from numba import njit
+
+from cpsnav.sensing.noise import SIGMA_COEFFS_M
+
+C0, C1, C2 = (np.float32(c) for c in SIGMA_COEFFS_M)
+MM_PER_M = np.float32(1000.0)
+UINT16_MAX = np.float32(65535.0)
+INF = np.float32(np.inf)
+ZERO = np.float32(0.0)
+
+
+@njit(cache=True)
+def render_metres(out, dead, floor, inv_hnorm, bins, column_s, v_full, blocks, rise, s_in,
+                  s_out, inv_rz, rows_up, normals, lo, hi):
+    """The frame in float32 metres into `out` (height x width)."""
+    for v in range(dead):
+        row = out[v]
+        _row(row, v, floor, inv_hnorm, bins, column_s, v_full, blocks, rise, s_in, s_out,
+             inv_rz, rows_up, normals)
+        for u in range(row.size):
+            z = row[u]
+            row[u] = z if lo < z <= hi else ZERO  # outside the range: invalid
+    out[dead:, :] = 0.0
+
+
+@njit(cache=True)
+def render_millimetres(out, dead, floor, inv_hnorm, bins, column_s, v_full, blocks, rise,
+                       s_in, s_out, inv_rz, rows_up, normals, lo, hi):
+    """The frame in uint16 millimetres into `out`: rint(z * 1000) (float32 product, ties to
+    even, as camera.to_millimetres)."""
+    row = np.empty(out.shape[1], np.float32)
+    for v in range(dead):
+        _row(row, v, floor, inv_hnorm, bins, column_s, v_full, blocks, rise, s_in, s_out,
+             inv_rz, rows_up, normals)
+        for u in range(row.size):
+            z = row[u]
+            mm = min(np.rint(z * MM_PER_M), UINT16_MAX) if lo < z <= hi else ZERO
+            out[v, u] = np.uint16(mm)
+    out[dead:, :] = 0
+
+
+@njit(cache=True)
+def _row(row, v, floor, inv_hnorm, bins, column_s, v_full, blocks, rise, s_in, s_out, inv_rz,
+         rows_up, normals):
+    """Row v of the frame in metres into `row`, before the range test."""
+    row[:] = floor[v]
+    if v < v_full:  # the column-covering obstacles: depth = s(bin) / |r_xy|
+        for u in range(row.size):
+            row[u] = min(row[u], column_s[bins[v, u]] * inv_hnorm[v, u])
+    for k in range(blocks.shape[0]):
+        v0, v_face, v1 = blocks[k, 0], blocks[k, 1], blocks[k, 2]
+        if v < v0 or v >= v1:
+            continue
+        u0, u1, b0, b1 = blocks[k, 3], blocks[k, 4], blocks[k, 5], blocks[k, 6]
+        offset = blocks[k, 7]
+        z_top = np.float32(rise[k] * inv_rz[v])  # the ray at the top's height
+        for u in range(u0, u1):
+            b = bins[v, u]
+            if b < b0 or b >= b1:
+                continue
+            z = s_in[offset + b - b0] * inv_hnorm[v, u]  # the near face
+            if v < v_face:  # a ray that may meet the roof or pass over the obstacle
+                if v < rows_up:  # upward: the near face if it reaches it below the top
+                    if z > z_top:
+                        z = INF
+                elif z_top > s_out[offset + b - b0] * inv_hnorm[v, u]:
+                    z = INF  # it comes down beyond the far edge: passes over
+                elif z_top > z:
+                    z = z_top  # it comes down onto the roof
+            row[u] = min(row[u], z)
+    if normals.size > 0:  # z + sigma_z(z) * n (noise.add_axial_noise)
+        first = v * row.size
+        for u in range(row.size):
+            z = row[u]
+            row[u] = z + ((C2 * z + C1) * z + C0) * normals[first + u]
