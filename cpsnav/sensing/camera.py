@@ -88,10 +88,10 @@ class DepthCamera:
         tan_el = rz[:, None] / hnorm
         self._tan_el_max = float(tan_el.max())
         # Per row bounds for the exact path (both monotone in v): steepest ray, farthest floor.
-        self._row_min_tan = tan_el.min(axis=1)
+        self._row_min_tan = -tan_el.min(axis=1)  # negated: rising in v
         self._column_tan_el = -np.ascontiguousarray(tan_el.T)  # per column, rising in v
         floor_s = self._floor * hnorm  # the floor's horizontal distance per pixel
-        self._row_max_floor_s = floor_s.max(axis=1)
+        self._row_max_floor_s = -floor_s.max(axis=1)  # negated: rising in v
         self._column_floor_s = -np.ascontiguousarray(floor_s.T)  # per column, rising in v
         self._rows_up = int(np.count_nonzero(rz > 0))  # upward rays: the first rows
         # Bins rise right to left along each row; lines of equal azimuth are straight in the
@@ -197,7 +197,7 @@ class DepthCamera:
     def _columns(self, b0: int, b1: int, v0: int, v1: int) -> tuple[int, int]:
         """Columns [u0, u1) holding every pixel of rows [v0, v1) whose bin is in [b0, b1)."""
         w = self.config.width
-        ends = [(np.searchsorted(self._bin_rtl[r], b0), np.searchsorted(self._bin_rtl[r], b1))
+        ends = [(self._bin_rtl[r].searchsorted(b0), self._bin_rtl[r].searchsorted(b1))
                 for r in (v0, v1 - 1)]
         u0 = max(w - max(j1 for _, j1 in ends) - 1, 0)
         u1 = min(w - min(j0 for j0, _ in ends) + 1, w)
@@ -215,7 +215,7 @@ class DepthCamera:
 
     def _last_row_reaching(self, s: float) -> int:
         """Rows [0, result) have a pixel whose floor lies beyond horizontal distance s."""
-        return int(np.searchsorted(-self._row_max_floor_s, -s, side="right"))
+        return int(self._row_max_floor_s.searchsorted(-s, side="right"))
 
     def _exact_block(self, hits: Hits) -> tuple[slice, slice] | None:
         """The image rectangle an obstacle drawn exactly can occupy (None: nowhere)."""
@@ -223,7 +223,7 @@ class DepthCamera:
         s_near, s_far = hits.s_near, hits.s_far
         # Rows: from the steepest ray that can still pass above the base and meet the top ...
         tan_hi = rise / s_far if rise < 0 else rise / max(s_near, 1e-9)
-        v0 = int(np.searchsorted(-self._row_min_tan, -tan_hi, side="left"))
+        v0 = int(self._row_min_tan.searchsorted(-tan_hi, side="left"))
         # ... to the last row whose floor reaches beyond the obstacle's nearest point ...
         v1 = self._last_row_reaching(s_near)
         if v0 >= v1:
@@ -234,7 +234,7 @@ class DepthCamera:
         # ... in the obstacle's columns, whose farthest floor is at the outer one (the margin
         # covers float32 rounding: a pixel left out shows the floor either way).
         reach = -s_near * (1 - 1e-6)
-        v1 = int(max(np.searchsorted(self._column_floor_s[u], reach) for u in (u0, u1 - 1)))
+        v1 = int(max(self._column_floor_s[u].searchsorted(reach) for u in (u0, u1 - 1)))
         return (slice(v0, v1), slice(u0, u1)) if v0 < v1 else None
 
     def _exact_table(self, exact: list[tuple[Hits, tuple[slice, slice]]]
@@ -268,7 +268,7 @@ class DepthCamera:
             steep = rise / hits.s_near * (1 + 1e-4)
         else:  # camera inside: no such rows
             steep = -math.inf
-        v_face = max(np.searchsorted(self._column_tan_el[u], -steep)
+        v_face = max(self._column_tan_el[u].searchsorted(-steep)
                      for u in (cols.start, cols.stop - 1))
         return int(min(max(v_face, rows.start), rows.stop))
 def to_millimetres(depth: np.ndarray) -> np.ndarray:
