@@ -1,6 +1,9 @@
 """The synthetic Kinect v2 depth camera against an independent per-pixel 3D ray cast."""
 
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,6 +22,7 @@ from cpsnav.sensing import (
 from cpsnav.sensing.noise import add_axial_noise
 
 CFG = SensorConfig()
+FIG20 = Path(__file__).resolve().parents[1] / "configs" / "paper" / "fig20_burst_loss.yaml"
 # Azimuth quantisation (4096 bins over about 102 degrees): a pixel takes its bin centre's hit
 # distance. For a face at azimuth a the relative depth error is at most tan(a) * step / 2,
 # about 2.7e-4 at the image corners; 5e-4 leaves room for float32 rounding.
@@ -399,3 +403,22 @@ def test_millimetres_round_half_to_even_and_saturate():
 def test_too_steep_tilt_is_a_config_error():
     with pytest.raises(ConfigError, match="tilt_deg"):
         DepthCamera(CFG.model_copy(update={"tilt_deg": 70.0}))
+
+
+def test_numba_loads_only_with_a_camera():
+    # The compiled pass brings numba (about 70 MiB per process): an agent process resolves
+    # the whole graph (node_factory imports every kind) but loads numba only if its node
+    # makes a camera.
+    code = (
+        "import sys, cpsnav\n"
+        "from cpsnav.nodes import node_factory\n"
+        "_, make = node_factory(cpsnav.load_scenario(sys.argv[1]))\n"
+        "make('controller')\n"
+        "before = 'numba' in sys.modules\n"
+        "make('sensor')\n"
+        "print(before, 'numba' in sys.modules)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code, str(FIG20)], capture_output=True,
+                          text=True, check=False, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["False", "True"]

@@ -34,6 +34,7 @@ depth within tan(azimuth) * step / 2 relative, at most about 2.7e-4 at the image
 A camera reuses a scratch buffer: one instance must not render from two threads at once.
 """
 
+import importlib
 import math
 from collections.abc import Sequence
 
@@ -42,7 +43,6 @@ import numpy as np
 
 from cpsnav.config import Box, Cylinder, SensorConfig, Wall
 from cpsnav.errors import ConfigError
-from cpsnav.sensing import kernel
 from cpsnav.sensing.noise import NoiseBank, axial_sigma, standard_normals, standard_normals_bound
 from cpsnav.sensing.raycast import AzimuthGrid, FootprintSet, Hits
 
@@ -102,6 +102,9 @@ class DepthCamera:
         self._column_s = np.full(azimuth_bins, np.inf, dtype=np.float32)
         self._cache: tuple[tuple[Obstacle, ...], FootprintSet] = ((), FootprintSet([]))
         self._dead: dict[float, int] = {}  # per noise bound
+        # kernel.py brings numba (about 70 MiB and 0.1 s per process): imported by the first
+        # camera, so that the processes without one (controller, plant, ...) never load it.
+        self._kernel = importlib.import_module("cpsnav.sensing.kernel")
         self._ground = self.render((0.0, 0.0, 0.0), [])
 
     @property
@@ -169,6 +172,7 @@ class DepthCamera:
             else:
                 normals, bound = standard_normals(rng, n), standard_normals_bound()
                 normals.flags.writeable = False  # one compiled kernel for both kinds
+        kernel = self._kernel
         frame = kernel.render_metres if out.dtype == np.float32 else kernel.render_millimetres
         frame(out, self._dead_row(bound), self._floor_capped, self._inv_hnorm, self._bin, col,
               v_full, *self._exact_table(exact), self._inv_rz, self._rows_up, normals,
