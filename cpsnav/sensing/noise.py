@@ -16,7 +16,7 @@ frame budget) comes in two kinds, both seeded only from the Generator handed in:
   independent; frames are shifted windows of one sequence, so they are not independent of
   each other (a known simplification, cheap enough for every frame).
 Both state the largest |normal| they can give (`NoiseBank.bound`, `standard_normals_bound()`):
-the camera skips the range test where no noise within it can move a pixel out of range.
+the camera skips the bottom rows that no noise within it can bring into range (they are 0).
 """
 
 import functools
