@@ -1,5 +1,6 @@
 """One node of a Zenoh run, any kind: `python -m agents.node --name NAME --connect ENDPOINT
---prefix PREFIX --config FILE [--mode lockstep|realtime] [--probe] [--router [--insecure]]`.
+--prefix PREFIX --config FILE [--mode lockstep|realtime] [--probe] [--router [--insecure]
+[--certs DIR]]`.
 
 It loads the resolved scenario (JSON), builds node NAME from its kind (built-in or a user
 `package.module:Class`) and binds it to the bus (cpsnav.runtime.agent). A user kind runs here
@@ -35,6 +36,8 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
                    help="--connect is the run's router: join as its client")
     p.add_argument("--insecure", action="store_true",
                    help="with --router: allow plain TCP to a router off loopback")
+    p.add_argument("--certs", type=Path, metavar="DIR",
+                   help="with --router: mutual TLS with the certificate NAME of DIR")
     p.add_argument("--log-level", default="WARNING")
     return p.parse_args(argv)
 
@@ -46,14 +49,15 @@ def main(argv: list[str] | None = None) -> int:
                         format=f"%(asctime)s {args.name} %(levelname)s %(message)s")
     config = ScenarioConfig.model_validate_json(Path(args.config).read_text())
     return run_node(config, args.name, args.connect, args.prefix, args.mode, args.probe,
-                    env_credentials(), args.router, args.insecure)
+                    env_credentials(), args.router, args.insecure, args.certs)
 
 
 def run_node(config: ScenarioConfig, name: str, connect: str, prefix: str, mode: str,
              probe: bool = False, auth: Path | None = None, router: bool = False,
-             insecure: bool = False) -> int:
+             insecure: bool = False, certs: Path | None = None) -> int:
     """Build node `name` of the scenario and serve it on the bus until the run ends, with
-    the credentials file `auth`; the exit status (2: no such node, 1: a malformed message
+    the credentials file `auth` (and, through a router, the certificate folder `certs`);
+    the exit status (2: no such node, 1: a malformed message
     stopped it)."""
     graph, make = node_factory(config)
     if name not in graph.nodes:
@@ -63,7 +67,7 @@ def run_node(config: ScenarioConfig, name: str, connect: str, prefix: str, mode:
     try:
         return serve(graph, name, node, connect, prefix, mode,
                      config.sensor.width * config.sensor.height, digest(config), probe, auth,
-                     router, insecure)
+                     router, insecure, certs)
     except MessageError as e:
         log.error("%s: malformed message on the bus: %s", name, e)
         return 1

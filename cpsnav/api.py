@@ -25,13 +25,16 @@ RUNS_DIR = Path("out/runs")
 class Hosts:
     """How a run over several hosts (a scenario with a deployment) is joined: the router's
     endpoint (None: the deployment's), the run id every process of the run is given (None: a
-    new one), the credentials file every session presents (None: none) and whether plain TCP
-    off loopback is allowed."""
+    new one), the credentials file every session presents (None: none), whether plain TCP
+    off loopback is allowed, and the certificate folder (`cpsnav certs DIR`) whose
+    `launcher` certificate the hub and the recorder and whose node certificates the local
+    agents present in mutual TLS (None: no TLS; a tls/ router needs it)."""
 
     connect: str | None = None
     run_id: str | None = None
     auth: Path | None = None
     insecure: bool = False
+    certs: Path | None = None
 
 
 def load_scenario(path: str | os.PathLike, sets: list[str] = (),
@@ -65,7 +68,7 @@ def run(config: ScenarioConfig, out: str | os.PathLike | None = None, *,
     (ConfigError before the run otherwise). `live_port` (record full): serve the run live
     to Foxglove on 127.0.0.1:live_port (the `live` extra; cpsnav.record.live). `hosts`: how
     to join a run whose scenario has a deployment over several hosts (router, run id,
-    credentials, --insecure)."""
+    credentials, --insecure, certificates)."""
     from cpsnav import launch
 
     fields = {"seed": seed, "transport": transport, "mode": mode, "duration_s": duration}

@@ -25,7 +25,9 @@ every session of the run is a client of the router (`deployment.router` or `Host
 the launcher starts the recorder and the nodes of its own host group, each other group's
 nodes are started on their host (`cpsnav agent NAME --run RUN_ID`) under the same run id,
 and the run waits for all of them (`deployment.ready_timeout_s`). The run id is
-`Hosts.run_id`, or a new one, printed with the command that starts a remote agent.
+`Hosts.run_id`, or a new one, printed with the command that starts a remote agent. With
+`Hosts.certs` every session of this host links by mutual TLS: the hub and the recorder as
+`launcher`, each local agent as its node.
 
 Measurements in the summary (wall clock, never hashed): every run step_time_s (each node's
 seconds inside its steps) and process_usage (per process: cpu_s, max_rss_mb; the
@@ -48,7 +50,7 @@ from typing import Any
 from cpsnav import rundir
 from cpsnav.atomic import write_bytes_atomic
 from cpsnav.config import ScenarioConfig, digest
-from cpsnav.deploy.tls import check_secure
+from cpsnav.deploy.tls import LAUNCHER, check_secure, tls_settings
 from cpsnav.errors import ConfigError, Interrupted
 from cpsnav.graph import Graph
 from cpsnav.nodes import node_factory
@@ -190,14 +192,18 @@ def _routed(config: ScenarioConfig, hosts, run_id: str):
     router = hosts.connect or deployment.router
     if router is None:
         raise ConfigError("deployment.router is not set: give --connect tcp/HOST:PORT")
-    check_secure([router], tls=False, insecure=hosts.insecure)
+    check_secure([router], tls=hosts.certs is not None, insecure=hosts.insecure)
     auth = None if hosts.auth is None else check_credentials(hosts.auth)
     remote = deployment.remote()
+    if hosts.certs is not None:  # the certificates of this host's sessions are there
+        for name in [LAUNCHER, *(n for n in config.graph.nodes if n not in remote)]:
+            tls_settings(hosts.certs, name)
     if remote:
         print(f"cpsnav run: run id {run_id}; start the other hosts' agents with `cpsnav "
               f"agent NAME --config CONFIG --connect {router} --run {run_id}`: "
               f"{', '.join(f'{n} ({g})' for n, g in remote.items())}", file=sys.stderr)
-    return Routed(router, auth, hosts.insecure, remote, deployment.ready_timeout_s)
+    return Routed(router, auth, hosts.insecure, remote, deployment.ready_timeout_s,
+                  hosts.certs)
 
 
 def _record(config: ScenarioConfig, graph: Graph, factory, out_dir: Path, run_id: str,
@@ -231,8 +237,9 @@ def _record(config: ScenarioConfig, graph: Graph, factory, out_dir: Path, run_id
 
             segments = SegmentLog()
             local = [n for n in graph.nodes if routed is None or n not in routed.remote]
-            flags = [] if routed is None else ["--router", *(["--insecure"] if routed.insecure
-                                                              else [])]
+            flags = [] if routed is None else [
+                "--router", *(["--insecure"] if routed.insecure else []),
+                *([] if routed.certs is None else ["--certs", str(routed.certs)])]
             commands = _agent_commands(local, wire.run_prefix(run_id), config_path,
                                        config.run.mode, [*(["--probe"] if probe else []),
                                                          *flags])

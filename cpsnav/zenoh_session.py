@@ -14,7 +14,10 @@ ones, still opens, but no session of the run links with it: it hears and reaches
 A run over several hosts goes through a router (`router_config`, `cpsnav router`): every
 session of the run is then its client (`client_config`), and the credentials are a file the
 user makes once (`write_credentials`, `cpsnav credentials FILE`) and copies to each host.
-Every config is built by `session_config`, the one place where TLS settings go.
+With a certificate folder (`certs`, made by `cpsnav certs DIR`) every session of such a run
+links by mutual TLS as its certificate's name (cpsnav.deploy.tls): a node as itself, the hub
+and the recorder as `launcher`, the router as `router`, which may also enforce an
+access-control policy (`cpsnav deploy acl`). Every config is built by `session_config`.
 """
 
 import json
@@ -31,7 +34,7 @@ from pathlib import Path
 
 import zenoh
 
-from cpsnav.deploy.tls import check_secure
+from cpsnav.deploy.tls import LAUNCHER, ROUTER, apply_acl, apply_tls, check_secure
 from cpsnav.endpoints import check_endpoint, endpoint
 from cpsnav.errors import ConfigError
 
@@ -97,10 +100,12 @@ def _insert_auth(conf: zenoh.Config, auth: Path) -> None:
 
 
 def session_config(mode: str, listen: Sequence[str], connect: Sequence[str],
-                   auth: Path | None = None, base: zenoh.Config | None = None) -> zenoh.Config:
+                   auth: Path | None = None, base: zenoh.Config | None = None,
+                   certs: Path | None = None, name: str = LAUNCHER) -> zenoh.Config:
     """The config of every session cpsnav opens: `mode` ("peer", "client" or "router"), its
-    listen and connect endpoints (checked by the caller), multicast scouting off, and with
-    `auth` (a credentials file) usrpwd authentication. `base`: a config to start from (a
+    listen and connect endpoints (checked by the caller), multicast scouting off, with
+    `auth` (a credentials file) usrpwd authentication and with `certs` (a certificate
+    folder) mutual TLS as `name` on its tls/ links. `base`: a config to start from (a
     zenohd config file's, `cpsnav router --config`)."""
     conf = zenoh.Config() if base is None else base
     conf.insert_json5("mode", json.dumps(mode))
@@ -109,8 +114,8 @@ def session_config(mode: str, listen: Sequence[str], connect: Sequence[str],
     conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     if auth is not None:
         _insert_auth(conf, auth)
-    # TLS, to come: cpsnav.deploy.tls.apply_tls(conf, certs, name) for tls/ endpoints goes
-    # here, and check_secure(..., tls=True) in client_config and router_config
+    if certs is not None:
+        apply_tls(conf, certs, name)
     return conf
 
 
@@ -133,27 +138,32 @@ def loopback_config(listen: Sequence[str] = (), connect: Sequence[str] = (),
     return conf
 
 
-def client_config(router: str, auth: Path | None, insecure: bool) -> zenoh.Config:
+def client_config(router: str, auth: Path | None, insecure: bool, certs: Path | None = None,
+                  name: str = LAUNCHER) -> zenoh.Config:
     """A client of the router at `router` (retried for CONNECT_TIMEOUT_S): every message
-    goes through the router. ConfigError if `router` is a plain link off loopback and not
-    `insecure` (cpsnav.deploy.tls.check_secure)."""
-    check_secure([router], tls=False, insecure=insecure)
-    conf = session_config("client", [], [router], auth)
+    goes through the router. With `certs`, mutual TLS as `name`. ConfigError if `router` is
+    a plain link off loopback and not `insecure`, or tls/ without `certs`
+    (cpsnav.deploy.tls.check_secure), or a certificate file is missing."""
+    check_secure([router], tls=certs is not None, insecure=insecure)
+    conf = session_config("client", [], [router], auth, certs=certs, name=name)
     conf.insert_json5("connect/timeout_ms", str(int(CONNECT_TIMEOUT_S * 1000)))
     return conf
 
 
 def router_config(listen: Sequence[str], auth: Path | None, insecure: bool,
-                  base: zenoh.Config | None = None) -> zenoh.Config:
+                  base: zenoh.Config | None = None, certs: Path | None = None,
+                  policy: dict | Path | None = None) -> zenoh.Config:
     """A router listening on `listen` (or, if empty, on the endpoints of `base`, a zenohd
-    config), connecting nowhere; checked as `client_config` checks its router. ValueError if
-    it would listen nowhere."""
+    config), connecting nowhere, with mutual TLS as `router` when `certs` is given and the
+    access-control `policy` (the object or a `cpsnav deploy acl` file) if any; checked as
+    `client_config` checks its router. ValueError if it would listen nowhere."""
     if not listen and base is not None:
         listen = _endpoints_of(base.get_json("listen/endpoints"))
     if not listen:
         raise ValueError("the router listens nowhere: give --listen tcp/ADDR:PORT")
-    check_secure(listen, tls=False, insecure=insecure)
-    return session_config("router", listen, [], auth, base)
+    check_secure(listen, tls=certs is not None, insecure=insecure)
+    conf = session_config("router", listen, [], auth, base, certs, ROUTER)
+    return conf if policy is None else apply_acl(conf, policy)
 
 
 def _endpoints_of(value: str) -> list[str]:
@@ -166,11 +176,12 @@ def _endpoints_of(value: str) -> list[str]:
 
 
 def join_config(connect: str, auth: Path | None, router: bool = False,
-                insecure: bool = False) -> zenoh.Config:
+                insecure: bool = False, certs: Path | None = None,
+                name: str = LAUNCHER) -> zenoh.Config:
     """The config of a session that joins a run at `connect`: a loopback peer of the
-    launcher's, or (`router`) a client of the run's router."""
+    launcher's, or (`router`) a client of the run's router (with `certs`, as `name`)."""
     if router:
-        return client_config(connect, auth, insecure)
+        return client_config(connect, auth, insecure, certs, name)
     return loopback_config(connect=[connect], auth=auth)
 
 

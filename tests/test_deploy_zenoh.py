@@ -1,13 +1,13 @@
 """Mutual TLS and the graph's access control on real Zenoh sessions, on loopback: a router
 in a session of its own listens on tls/127.0.0.1:PORT, the nodes are its clients
-(cpsnav.deploy.tls). A certified client links and its samples cross; a session without a
-certificate, with one of another authority, or a router whose certificate does not name the
-address it is reached at, links with no one and no sample crosses. With the policy of
-`cpsnav deploy acl` on the router, a certified node's samples on its own keys arrive, while
-what it puts on another node's keys, another node's token it declares and what it subscribes to
-beyond its inputs are refused, and a session linked on a plain loopback listener of the same
-router (no certificate, no common name) may do nothing. Every wait is bounded; every session
-is closed."""
+(cpsnav.zenoh_session's configs, TLS from cpsnav.deploy.tls). A certified client links and
+its samples cross; a session without a certificate, with one of another authority, or a
+router whose certificate does not name the address it is reached at, links with no one and
+no sample crosses. With the policy of `cpsnav deploy acl` on the router, a certified node's
+samples on its own keys arrive, while what it puts on another node's keys, another node's
+token it declares and what it subscribes to beyond its inputs are refused, and a session
+linked on a plain loopback listener of the same router (no certificate, no common name) may
+do nothing. Every wait is bounded; every session is closed."""
 
 import json
 import threading
@@ -22,11 +22,17 @@ import zenoh
 import cpsnav
 from cpsnav.deploy.acl import acl_policy
 from cpsnav.deploy.certs import make_certs
-from cpsnav.deploy.tls import apply_tls, client_config, router_config
+from cpsnav.deploy.tls import apply_tls
 from cpsnav.errors import ConfigError
 from cpsnav.nodes import resolve_graph
 from cpsnav.runtime import wire
-from cpsnav.zenoh_session import TokenWatch, close_quietly, free_port
+from cpsnav.zenoh_session import (
+    TokenWatch,
+    client_config,
+    close_quietly,
+    free_port,
+    router_config,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 FIG20 = ROOT / "configs/paper/fig20_burst_loss.yaml"
@@ -82,7 +88,7 @@ def _open(stack: ExitStack, config: zenoh.Config) -> zenoh.Session:
 def _router(stack: ExitStack, certs: Path, policy: dict | None = None, *also: str) -> str:
     """A router on a new tls/127.0.0.1 port (and the endpoints `also`); that port."""
     endpoint = f"tls/127.0.0.1:{free_port()}"
-    _open(stack, router_config([endpoint, *also], certs, policy=policy))
+    _open(stack, router_config([endpoint, *also], None, False, certs=certs, policy=policy))
     return endpoint
 
 
@@ -122,8 +128,8 @@ def _their_certificate(certs: Path) -> Callable[[zenoh.Config], None]:
 def test_a_certified_client_links_and_its_samples_cross(certs):
     with ExitStack() as stack:
         endpoint = _router(stack, certs)
-        guidance = _open(stack, client_config([endpoint], certs, "guidance"))
-        sensor = _open(stack, client_config([endpoint], certs, "sensor"))
+        guidance = _open(stack, client_config(endpoint, None, False, certs, "guidance"))
+        sensor = _open(stack, client_config(endpoint, None, False, certs, "sensor"))
         heard = _subscribe(stack, guidance, f"{PREFIX}/**")
         time.sleep(0.2)  # the subscription reaches the router and the sensor
         sensor.put(wire.out_key(PREFIX, "sensor", "batch"), b"frame")
@@ -138,11 +144,11 @@ def test_a_session_without_our_certificate_links_with_no_one(certs, who):
         endpoint = _router(stack, certs)
         with pytest.raises(zenoh.ZError, match="Unable to connect"):
             zenoh.open(_client_of(endpoint, tune))
-        guidance = _open(stack, client_config([endpoint], certs, "guidance"))
+        guidance = _open(stack, client_config(endpoint, None, False, certs, "guidance"))
         heard = _subscribe(stack, guidance, f"{PREFIX}/**")
         outsider = _open(stack, _peer_of(endpoint, tune))
         eavesdropped = _subscribe(stack, outsider, f"{PREFIX}/**")
-        sensor = _open(stack, client_config([endpoint], certs, "sensor"))
+        sensor = _open(stack, client_config(endpoint, None, False, certs, "sensor"))
         time.sleep(0.2)
         outsider.put(wire.out_key(PREFIX, "sensor", "batch"), b"forged")
         sensor.put(wire.out_key(PREFIX, "sensor", "batch"), b"frame")
@@ -166,21 +172,21 @@ def test_a_router_whose_certificate_does_not_name_its_address_is_refused(certs):
     with ExitStack() as stack:
         endpoint = _router(stack, certs.parent / "bare-router")
         with pytest.raises(zenoh.ZError, match="Unable to connect"):
-            zenoh.open(client_config([endpoint], certs, "sensor"))
+            zenoh.open(client_config(endpoint, None, False, certs, "sensor"))
 
 
 def test_plain_links_off_loopback_are_refused_before_a_session_opens(certs):
     with pytest.raises(ConfigError, match="refusing a plain tcp link off loopback"):
-        client_config(["tcp/10.1.2.3:7447"], certs, "sensor")
+        client_config("tcp/10.1.2.3:7447", None, False, certs, "sensor")
     with pytest.raises(ConfigError, match="needs certificates"):
-        router_config(["tls/10.1.2.3:7447"], None)
+        router_config(["tls/10.1.2.3:7447"], None, False)
 
 
 def test_the_access_control_lets_a_node_speak_only_on_its_own_keys(certs):
     policy = acl_policy(resolve_graph(cpsnav.load_scenario(FIG20)), PREFIX)
     with ExitStack() as stack:
         endpoint = _router(stack, certs, policy)
-        s = {name: _open(stack, client_config([endpoint], certs, name))
+        s = {name: _open(stack, client_config(endpoint, None, False, certs, name))
              for name in ("sensor", "guidance", "controller", "plant", "launcher")}
         at_guidance = _subscribe(stack, s["guidance"], wire.out_key(PREFIX, "sensor", "batch"))
         at_plant = _subscribe(stack, s["plant"], wire.out_key(PREFIX, "controller", "batch"))
@@ -231,9 +237,9 @@ def test_under_the_policy_a_session_without_a_certificate_may_do_nothing(certs):
     policy = acl_policy(resolve_graph(cpsnav.load_scenario(FIG20)), PREFIX)
     with ExitStack() as stack:
         endpoint = _router(stack, certs, policy, plain)
-        guidance = _open(stack, client_config([endpoint], certs, "guidance"))
-        sensor = _open(stack, client_config([endpoint], certs, "sensor"))
-        local = _open(stack, client_config([plain], None, "none"))
+        guidance = _open(stack, client_config(endpoint, None, False, certs, "guidance"))
+        sensor = _open(stack, client_config(endpoint, None, False, certs, "sensor"))
+        local = _open(stack, client_config(plain, None, False, None, "none"))
         assert len(local.info.routers_zid()) == 1  # linked, but allowed nothing
         at_guidance = _subscribe(stack, guidance, wire.out_key(PREFIX, "sensor", "batch"))
         at_local = _subscribe(stack, local, f"{PREFIX}/**")

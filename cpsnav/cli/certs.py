@@ -6,7 +6,7 @@ the existing authority)."""
 import argparse
 
 from cpsnav.api import load_scenario
-from cpsnav.deploy.acl import LAUNCHER, ROUTER
+from cpsnav.deploy.tls import LAUNCHER, ROUTER
 from cpsnav.errors import ConfigError, CpsnavError
 
 

@@ -9,8 +9,11 @@ FILE`, and the flags `cpsnav run` shares with them (README, "Deploying on severa
   fields as the launcher's: lockstep is then bit-identical to one machine);
 - `cpsnav credentials FILE`: new usrpwd credentials (mode 0600) to copy to every host and
   give as `--auth FILE` (or in the environment, CPSNAV_ZENOH_AUTH).
+`--certs DIR` (a folder made by `cpsnav certs DIR`) links every session by mutual TLS as its
+certificate's name (the router as `router`, an agent as its node, the launcher's hub and
+recorder as `launcher`); `cpsnav router --acl FILE` enforces a `cpsnav deploy acl` policy.
 A plain link off loopback is refused (exit 2, cpsnav.deploy.tls.check_secure) unless
-`--insecure`; these commands take no certificates yet.
+`--insecure`, and a tls/ endpoint without --certs.
 """
 
 import argparse
@@ -22,7 +25,7 @@ from pathlib import Path
 
 from cpsnav import api
 from cpsnav.cli.config import add_set
-from cpsnav.deploy.tls import check_secure
+from cpsnav.deploy.tls import check_secure, load_policy, tls_settings
 from cpsnav.errors import ConfigError
 from cpsnav.zenoh_session import (
     AUTH_ENV,
@@ -34,9 +37,18 @@ from cpsnav.zenoh_session import (
 )
 
 
+def add_certs_flag(p: argparse.ArgumentParser) -> None:
+    """--certs DIR."""
+    p.add_argument("--certs", metavar="DIR", type=Path,
+                   help="mutual TLS with the certificates in DIR (`cpsnav certs DIR`): its "
+                        "ca.pem and this process's NAME.pem and NAME.key; needed for tls/ "
+                        "endpoints")
+
+
 def add_bus_flags(p: argparse.ArgumentParser, connect_help: str) -> None:
-    """--connect, --auth and --insecure."""
+    """--connect, --certs, --auth and --insecure."""
     p.add_argument("--connect", metavar="EP", help=connect_help)
+    add_certs_flag(p)
     p.add_argument("--auth", metavar="FILE", type=Path,
                    help=f"usrpwd credentials (`cpsnav credentials FILE`; default: the file "
                         f"${AUTH_ENV} names, else none)")
@@ -59,8 +71,12 @@ def _router(args: argparse.Namespace) -> int:
             base = zenoh.Config.from_file(args.config)
         except Exception as e:  # noqa: BLE001 - zenoh raises ZError for a bad file
             raise ConfigError(f"--config {args.config}: {e}") from e
+    if args.acl is not None and args.certs is None:
+        raise ConfigError(f"--acl {args.acl}: its subjects are certificate names; give --certs "
+                          f"DIR too")
     try:
-        conf = router_config(args.listen or [], credentials(args), args.insecure, base)
+        conf = router_config(args.listen or [], credentials(args), args.insecure, base,
+                             args.certs, None if args.acl is None else load_policy(args.acl))
     except ConfigError:
         raise
     except ValueError as e:
@@ -97,7 +113,9 @@ def _agent(args: argparse.Namespace) -> int:
     connect = args.connect or (deployment.router if deployment else None)
     if connect is None:
         raise ConfigError("no router: give --connect tcp/HOST:PORT (or deployment.router)")
-    check_secure([connect], tls=False, insecure=args.insecure)
+    check_secure([connect], tls=args.certs is not None, insecure=args.insecure)
+    if args.certs is not None:
+        tls_settings(args.certs, args.name)  # its files are there (ConfigError otherwise)
     prefix = wire.run_prefix(args.run)
     auth = credentials(args)
     logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
@@ -105,7 +123,7 @@ def _agent(args: argparse.Namespace) -> int:
     print(f"cpsnav agent {args.name}: run {args.run} via {connect}", file=sys.stderr,
           flush=True)
     return run_node(config, args.name, connect, prefix, config.run.mode, auth=auth,
-                    router=True, insecure=args.insecure)
+                    router=True, insecure=args.insecure, certs=args.certs)
 
 
 def _credentials(args: argparse.Namespace) -> int:
@@ -129,6 +147,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--auth", metavar="FILE", type=Path,
                    help=f"admit only sessions with these usrpwd credentials (default: "
                         f"${AUTH_ENV}, else every session)")
+    add_certs_flag(p)
+    p.add_argument("--acl", metavar="FILE", type=Path,
+                   help="enforce this access-control policy (`cpsnav deploy acl`; its "
+                        "subjects are the certificates' names, so give --certs too)")
     p.add_argument("--insecure", action="store_true",
                    help="allow listening off loopback without TLS")
     p.set_defaults(handler=_router)
@@ -138,7 +160,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", required=True, help="the scenario, as the launcher's")
     p.add_argument("--run", required=True, metavar="RUN_ID",
                    help="the run's id (`cpsnav run --run RUN_ID`, or the one it prints)")
-    add_bus_flags(p, "the router, tcp/HOST:PORT (default: deployment.router)")
+    add_bus_flags(p, "the router, tls/HOST:PORT or tcp/HOST:PORT (default: deployment.router)")
     p.add_argument("--seed", type=int, help="override run.seed (as the launcher's)")
     p.add_argument("--duration", type=float, metavar="S", dest="duration_s",
                    help="override run.duration_s (as the launcher's)")

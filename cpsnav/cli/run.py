@@ -5,8 +5,8 @@ path no summary has or an --out that holds a run (without --overwrite) exits wit
 and names the file, the field path and the value (or the folder and the flag); a run that
 does not complete, or whose expectations fail (a table says which), exits 1. `--live` or
 `--live-port N` also serve the run to Foxglove on 127.0.0.1 (cpsnav.record.live). A scenario
-with a deployment over several hosts joins the router (--connect, --auth, --insecure, --run:
-cpsnav.cli.hosts).
+with a deployment over several hosts joins the router (--connect, --certs, --auth, --insecure,
+--run: cpsnav.cli.hosts).
 """
 
 import argparse
@@ -88,8 +88,11 @@ def _run(args: argparse.Namespace) -> int:
     if args.auth and config.deployment is None:
         raise ConfigError(f"--auth {args.auth}: a run on one host makes its own credentials; "
                           f"only a deployment over several hosts is given them")
+    if args.certs and config.deployment is None:
+        raise ConfigError(f"--certs {args.certs}: a run on one host stays on loopback; only a "
+                          f"deployment over several hosts uses certificates")
     auth = None if config.deployment is None else credentials(args)
-    hosts = api.Hosts(args.connect, args.run, auth, args.insecure)
+    hosts = api.Hosts(args.connect, args.run, auth, args.insecure, args.certs)
     summary = api.run(config, out_dir, record=record, status=True, overwrite=args.overwrite,
                       live_port=live_port, hosts=hosts)
     print(format_summary(summary.data, out_dir))
@@ -123,8 +126,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--live-port", type=_port, metavar="N",
                    help="as --live, on port N of 127.0.0.1")
     add_set(p)
-    add_bus_flags(p, "a deployment over several hosts: the router, tcp/HOST:PORT (default: "
-                     "deployment.router)")
+    add_bus_flags(p, "a deployment over several hosts: the router, tls/HOST:PORT or "
+                     "tcp/HOST:PORT (default: deployment.router)")
     p.add_argument("--run", metavar="RUN_ID",
                    help="the run's id, given to every host's agents (default: a new one, "
                         "printed)")

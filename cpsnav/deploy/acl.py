@@ -22,12 +22,11 @@ Anything else (another node's key, a queryable, any key outside the run) is deni
 
 import re
 
+from cpsnav.deploy.tls import LAUNCHER, ROUTER
 from cpsnav.errors import ConfigError
 from cpsnav.graph import Graph
 from cpsnav.runtime import wire
 
-LAUNCHER = "launcher"
-ROUTER = "router"
 ANY_RUN = "cpsnav/*"
 _PREFIX = re.compile(r"^cpsnav/(\*|[A-Za-z0-9_-]+)$")
 _PUT = ["put", "delete"]

@@ -6,9 +6,12 @@ policy on a router's config, and the rule for links that leave loopback.
   a certificate of the same authority from the other side (`enable_mtls`) and checks the
   router's name or address against its certificate's SANs (`verify_name_on_connect`).
   They apply to `tls/` endpoints only: a `tcp/` link of the same session stays plain.
-- `client_config(connect, cert_dir, name)` / `router_config(listen, cert_dir, ...)`: whole
-  configs. Agents are Zenoh clients: everything they send and receive passes the router, so
-  its access control sees all of it (peers would link to each other directly, past it).
+- `apply_acl(config, policy)`: a router's access control (a `cpsnav deploy acl` file).
+The whole configs are cpsnav.zenoh_session's (`session_config`, `client_config`,
+`router_config`). Agents are Zenoh clients: everything they send and receive passes the
+router, so its access control sees all of it (peers would link to each other directly).
+Certificate names: a node's is its name, the launcher's hub and recorder share LAUNCHER,
+the router's is ROUTER.
 - `check_secure(endpoints, tls, insecure)`: a non-loopback `tcp/` or `udp/` endpoint (or any
   other plain link) is refused unless `insecure`; a `tls/` or `quic/` one needs certificates.
 """
@@ -16,13 +19,15 @@ policy on a router's config, and the rule for links that leave loopback.
 import ipaddress
 import json
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from pathlib import Path
 
 import zenoh
 
 from cpsnav.errors import ConfigError
 
+LAUNCHER = "launcher"  # the certificate of the launcher's hub and its recorder
+ROUTER = "router"  # the router's certificate
 SECURE_PROTOCOLS = ("tls", "quic")  # links Zenoh encrypts with transport/link/tls/*
 LOCAL_PROTOCOLS = ("unixsock-stream", "unixpipe")  # never leave the host
 
@@ -76,36 +81,6 @@ def apply_acl(config: zenoh.Config, policy: dict | str | os.PathLike) -> zenoh.C
         policy = load_policy(policy)
     config.insert_json5("access_control", json.dumps(policy))
     return config
-
-
-def _base(mode: str, listen: Sequence[str], connect: Sequence[str]) -> zenoh.Config:
-    config = zenoh.Config()
-    config.insert_json5("mode", json.dumps(mode))
-    config.insert_json5("scouting/multicast/enabled", "false")
-    config.insert_json5("listen/endpoints", json.dumps(list(listen)))
-    config.insert_json5("connect/endpoints", json.dumps(list(connect)))
-    return config
-
-
-def client_config(connect: Sequence[str], cert_dir: str | os.PathLike | None, name: str,
-                  insecure: bool = False) -> zenoh.Config:
-    """A client of the router(s) at `connect`, with mutual TLS as `name` when `cert_dir` is
-    given; `check_secure` first."""
-    check_secure(connect, cert_dir is not None, insecure)
-    config = _base("client", [], connect)
-    return config if cert_dir is None else apply_tls(config, cert_dir, name)
-
-
-def router_config(listen: Sequence[str], cert_dir: str | os.PathLike | None,
-                  name: str = "router", policy: dict | str | os.PathLike | None = None,
-                  insecure: bool = False) -> zenoh.Config:
-    """A router listening on `listen`, with mutual TLS as `name` when `cert_dir` is given and
-    the access-control `policy` if any; `check_secure` first."""
-    check_secure(listen, cert_dir is not None, insecure)
-    config = _base("router", listen, [])
-    if cert_dir is not None:
-        apply_tls(config, cert_dir, name)
-    return config if policy is None else apply_acl(config, policy)
 
 
 def _split(endpoint: str) -> tuple[str, str]:

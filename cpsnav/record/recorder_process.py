@@ -145,13 +145,15 @@ class RecorderProcess:
         self._queue.put(("fate", edge, record))
 
     def attach_bus(self, connect: str, prefix: str, auth: Path | None = None,
-                   router: bool = False, insecure: bool = False) -> None:
+                   router: bool = False, insecure: bool = False,
+                   certs: Path | None = None) -> None:
         """Lockstep: record the agents' batches straight from the bus (`connect`, the run's
         key `prefix`, its credentials file `auth`, named over the private pipe; `router`:
-        `connect` is the run's router, cpsnav.zenoh_session.join_config); the process's
+        `connect` is the run's router, cpsnav.zenoh_session.join_config; `certs`: mutual
+        TLS with it as `launcher`); the process's
         liveliness token `<prefix>/alive/recorder` says it listens, and `finished` is set
         once every node has run its last step."""
-        self._queue.put(("bus", connect, prefix, auth, router, insecure))
+        self._queue.put(("bus", connect, prefix, auth, router, insecure, certs))
 
     def status(self) -> dict[str, Any]:
         """The recorder's latest status (sim time, losses, monitor state so far)."""
@@ -265,7 +267,7 @@ class _BusFeed:
     recorder, each node's progress followed."""
 
     def __init__(self, config, recorder, out, connect: str, prefix: str, auth: Path | None,
-                 router: bool, insecure: bool, queue_):
+                 router: bool, insecure: bool, certs: Path | None, queue_):
         import zenoh
 
         from cpsnav.zenoh_session import join_config, subscribe_queue
@@ -283,7 +285,7 @@ class _BusFeed:
         self.stop_ns: int | None = None  # an interrupt: the run ends at this step time
         self.after_stop = 0  # emits after stop_ns, not recorded
         self.reported = False
-        self.session = zenoh.open(join_config(connect, auth, router, insecure))
+        self.session = zenoh.open(join_config(connect, auth, router, insecure, certs))
         self._sub = subscribe_queue(self.session, wire.out_key(prefix, "*", "bulk"),
                                     lambda received: queue_.put(("sample", received)))
         self._token = self.session.liveliness().declare_token(wire.alive_key(prefix, "recorder"))

@@ -393,13 +393,13 @@ class Agent:
 
 def serve(graph: Graph, name: str, node: Node, connect: str, prefix: str, mode: str,
           pixels: int, digest: str, probe: bool = False, auth: Path | None = None,
-          router: bool = False, insecure: bool = False) -> int:
+          router: bool = False, insecure: bool = False, certs: Path | None = None) -> int:
     """Bind node `name` of `graph` to the bus at `connect` under `prefix`; run until
     stopped. `pixels`: the size of the scenario's depth images (the bound of a frame).
     `auth`: the run's credentials file; `router`: `connect` is the run's router
-    (cpsnav.zenoh_session.join_config); `digest`: the scenario's (cpsnav.config.digest),
-    said by a token before the agent's `alive` one."""
-    session = zenoh.open(join_config(connect, auth, router, insecure))
+    (cpsnav.zenoh_session.join_config), with `certs` by mutual TLS as `name`; `digest`:
+    the scenario's (cpsnav.config.digest), said by a token before the agent's `alive` one."""
+    session = zenoh.open(join_config(connect, auth, router, insecure, certs, name))
     agent = None
     config_token = session.liveliness().declare_token(wire.config_key(prefix, name, digest))
     try:

@@ -72,13 +72,15 @@ DRAIN_S = 1.2  # an interrupt: how long the agents may take to reach the stop ti
 class Routed:
     """A run through the router at `router`: the credentials file every session of the run
     presents (None: none), whether plain TCP off loopback is allowed, the nodes started on
-    other hosts (name: host group) and how long the run waits for every agent."""
+    other hosts (name: host group), how long the run waits for every agent and the
+    certificate folder of mutual TLS (None: none; the hub and recorder are `launcher`)."""
 
     router: str
     auth: Path | None
     insecure: bool
     remote: dict[str, str]
     ready_timeout_s: float = READY_TIMEOUT_S
+    certs: Path | None = None
 
 
 class Inbox:
@@ -241,7 +243,7 @@ def _run(graph: Graph, mode: str, prefix: str, recorder,
     agents = pubs = session = None
     try:
         session = zenoh.open(loopback_config(listen=[ep], auth=auth) if routed is None
-                             else client_config(ep, auth, routed.insecure))
+                             else client_config(ep, auth, routed.insecure, routed.certs))
         # subscribed before the token says the hub is there
         inbox = Inbox(session, prefix, "*/report" if mode == "lockstep" else "**")
         opened.append(inbox.close)
@@ -258,7 +260,8 @@ def _run(graph: Graph, mode: str, prefix: str, recorder,
                                 None if routed is None else routed.remote, configs, digest)
         if mode == "lockstep":
             recorder.attach_bus(ep, prefix, auth, routed is not None,
-                                routed is not None and routed.insecure)
+                                routed is not None and routed.insecure,
+                                None if routed is None else routed.certs)
         agents.start()
         timing["startup_s"] = agents.wait_ready(
             READY_TIMEOUT_S if routed is None else routed.ready_timeout_s)
