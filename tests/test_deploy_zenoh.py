@@ -172,7 +172,9 @@ def test_a_router_whose_certificate_does_not_name_its_address_is_refused(certs):
     with ExitStack() as stack:
         endpoint = _router(stack, certs.parent / "bare-router")
         with pytest.raises(zenoh.ZError, match="Unable to connect"):
-            zenoh.open(client_config(endpoint, None, False, certs, "sensor"))
+            config = client_config(endpoint, None, False, certs, "sensor")
+            config.insert_json5("connect/timeout_ms", "0")  # one try, not CONNECT_TIMEOUT_S
+            zenoh.open(config)
 
 
 def test_plain_links_off_loopback_are_refused_before_a_session_opens(certs):

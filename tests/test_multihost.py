@@ -1,14 +1,22 @@
-"""A lockstep run split over three hosts records the same content as the run in process.
+"""A lockstep run split over three hosts records the same content as the run in process,
+over plain TCP (--insecure) and over mutual TLS with the graph's access control.
 
 The hosts are network namespaces on one bridged LAN that the test makes and always removes
 (tests/netns.py, 10.77.0.0/24 inside them only): `router` runs `cpsnav router` on
 10.77.0.1:7447, `robot` the sensor, guidance and plant (`cpsnav agent NAME`), and `base` the
 launcher (`cpsnav run`) with the controller, the monitor and the recorder, all with one
-shared credentials file (`cpsnav credentials`). Their links are plain TCP off loopback, so
-every command is given --insecure (TLS is not part of this yet); without it the launcher
-refuses to start. `cpsnav verify` then replays the split run on one host. The scenario is
-the shipped configs/examples/fig20_two_hosts.yaml (Fig. 20 in full, 30 s of simulated time,
-with its deployment; test_hosts.py checks it is Fig. 20).
+shared credentials file (`cpsnav credentials`). In the first run their links are plain TCP
+off loopback, so every command is given --insecure; without it the launcher refuses to
+start. `cpsnav verify` then replays the split run on one host. The scenario is the shipped
+configs/examples/fig20_two_hosts.yaml (Fig. 20 in full, 30 s of simulated time, with its
+deployment; test_hosts.py checks it is Fig. 20).
+The TLS run (`cpsnav certs` with the router's address as its SAN, `cpsnav deploy acl`, the
+router on tls/10.77.0.1:7447 with --certs and --acl, everyone else with --certs and no
+--insecure; TLS_DURATION_S of simulated time, to keep the file near two minutes) has three
+intruders during the run (tests/intruder.py): a session with no certificate and one with
+another authority's, which must hear none of the run, and a process with the guidance
+certificate that forges the controller's batches and the plant's stop, which the router's
+access control must refuse: the content hash still equals in process.
 Needs root and `ip`: without them the tests fail, saying so.
 """
 
@@ -32,11 +40,29 @@ HOSTS = {"router": [], "robot": ["sensor", "guidance", "plant"],
          "base": ["controller", "monitor"]}  # as the scenario's deployment
 RUN_ID = "multihost-fig20"
 TIMEOUT_S = 120.0
+TLS_ROUTER = f"tls/{netns.address(0)}:7447"
+TLS_RUN_ID = "multihost-tls"
+TLS_DURATION_S = 10.0  # simulated seconds of the TLS run (Fig. 20 runs 30)
+FORGED = ["out/controller/batch", "in/plant/stop"]  # another node's output, the stop
+SENSOR_INPUTS = ["out/plant/batch", "in/sensor/**"]  # what a sensor certificate may hear
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
 
 def _cpsnav(ns: str, *args: str) -> list[str]:
     """The command line of `cpsnav ARGS` inside namespace `ns`."""
     return ["ip", "netns", "exec", ns, sys.executable, "-m", "cpsnav.cli", *args]
+
+
+def _intruder(ns: str, *args: str) -> list[str]:
+    """The command line of tests/intruder.py ARGS inside namespace `ns`."""
+    return ["ip", "netns", "exec", ns, sys.executable, str(ROOT / "tests/intruder.py"), *args]
+
+
+def _cli(*args: str) -> None:
+    """`cpsnav ARGS` on this host; AssertionError with its output if it fails."""
+    done = subprocess.run([sys.executable, "-m", "cpsnav.cli", *args], cwd=ROOT, env=ENV,
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stdout + done.stderr
 
 
 def _start(command: list[str], log: Path) -> subprocess.Popen:
@@ -76,8 +102,7 @@ def test_fig20_over_three_hosts_hashes_as_in_process(tmp_path):
             refused = subprocess.run(
                 _cpsnav(ns["base"], "run", scenario, *connect, "--run", RUN_ID, *auth,
                         "--out", str(tmp_path / "refused")),
-                cwd=ROOT, capture_output=True, text=True, timeout=60,
-                env={**os.environ, "PYTHONPATH": str(ROOT)})
+                cwd=ROOT, capture_output=True, text=True, timeout=60, env=ENV)
             assert refused.returncode == 2, refused.stderr
             assert refused.stderr.strip().splitlines() == [
                 "cpsnav: config error:", f"endpoint {ROUTER}: refusing a plain tcp link off "
@@ -116,6 +141,79 @@ def test_fig20_over_three_hosts_hashes_as_in_process(tmp_path):
     assert summary["content_hash"] == inproc.content_hash
     replay = verify(out)  # over Zenoh, every node on this host
     assert replay.equal and replay.rerun.data["endpoint"].startswith("tcp/127.0.0.1:")
+
+
+def _intruder_report(proc: subprocess.Popen, log: Path) -> dict:
+    """SIGTERM an intruder; the JSON line it prints on the way out."""
+    proc.terminate()
+    assert proc.wait(30) == 0, log.read_text()
+    lines = log.read_text().splitlines()
+    assert lines[0] == "ready", lines
+    return json.loads(lines[-1])
+
+
+def test_fig20_over_tls_with_the_acl_keeps_intruders_out(tmp_path):
+    scenario = str(SCENARIO)
+    certs, theirs = tmp_path / "certs", tmp_path / "theirs"
+    _cli("certs", str(certs), "--config", scenario, "--router-san", netns.address(0))
+    _cli("certs", str(theirs), "--names", "sensor")  # another authority
+    acl = tmp_path / "acl.json5"
+    _cli("deploy", "acl", scenario, "--out", str(acl))
+    common = ["--connect", TLS_ROUTER, "--run", TLS_RUN_ID, "--certs", str(certs),
+              "--duration", str(TLS_DURATION_S)]
+    prefix = f"cpsnav/{TLS_RUN_ID}"
+    out = tmp_path / "run"
+    start = time.monotonic()
+    procs: list[subprocess.Popen] = []
+    with netns.lan(list(HOSTS)) as ns:
+        try:
+            router_log = tmp_path / "router.log"
+            router = _start(_cpsnav(ns["router"], "router", "--listen", TLS_ROUTER,
+                                    "--certs", str(certs), "--acl", str(acl)), router_log)
+            procs.append(router)
+            _wait_for_line(router_log, "cpsnav router: listening", router, 60)
+            intruders = {
+                "no certificate": _intruder(ns["robot"], "listen", TLS_ROUTER, prefix,
+                                            *SENSOR_INPUTS, "--ca", str(certs / "ca.pem")),
+                "another authority": _intruder(ns["base"], "listen", TLS_ROUTER, prefix,
+                                               *SENSOR_INPUTS, "--ca", str(certs / "ca.pem"),
+                                               "--theirs", str(theirs)),
+                "forger": _intruder(ns["robot"], "forge", TLS_ROUTER, prefix, *FORGED,
+                                    "--certs", str(certs), "--as", "guidance")}
+            started = {who: (_start(cmd, tmp_path / f"{who}.log"), tmp_path / f"{who}.log")
+                       for who, cmd in intruders.items()}
+            procs += [p for p, _ in started.values()]
+            for proc, log in started.values():
+                _wait_for_line(log, "ready", proc, 60)
+            agents = {name: _start(_cpsnav(ns["robot"], "agent", name, "--config", scenario,
+                                           *common), tmp_path / f"{name}.log")
+                      for name in HOSTS["robot"]}
+            procs += agents.values()
+            launcher = subprocess.run(
+                _cpsnav(ns["base"], "run", scenario, *common, "--out", str(out)),
+                cwd=ROOT, capture_output=True, text=True, timeout=TIMEOUT_S, env=ENV)
+            assert launcher.returncode == 0, launcher.stdout + launcher.stderr
+            for name, proc in agents.items():
+                assert proc.wait(30) == 0, (tmp_path / f"{name}.log").read_text()
+            reports = {who: _intruder_report(p, log) for who, (p, log) in started.items()}
+        finally:
+            _stop(procs)
+    wall = time.monotonic() - start
+    assert not [n for n in netns.namespaces() if n.startswith(f"{netns.PREFIX}{os.getpid()}-")]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed", summary["error"]
+    assert summary["endpoint"] == TLS_ROUTER and summary["run_id"] == TLS_RUN_ID
+    assert summary["malformed_dropped"] == {}  # no forged batch reached a node
+    inproc = cpsnav.run(cpsnav.load_scenario(scenario), tmp_path / "inproc",
+                        transport="inproc", duration=TLS_DURATION_S)
+    print(f"\nfig20 ({TLS_DURATION_S:g} s) over TLS + ACL, 3 namespaces: "
+          f"{summary['content_hash']} (in process: {inproc.content_hash}); {wall:.1f} s; "
+          f"intruders {reports}")
+    assert summary["content_hash"] == inproc.content_hash
+    for who in ("no certificate", "another authority"):  # heard nothing, linked no one
+        assert reports[who] == {"heard": [], "routers": 0, "peers": 0}, (who, reports[who])
+    forger = reports["forger"]  # linked, kept forging while subscribers were there: refused
+    assert forger["routers"] == 1 and forger["puts"] > 100 and forger["matched"] > 0, forger
 
 
 def test_namespaces_are_removed_when_the_body_fails():
