@@ -15,6 +15,7 @@ import pytest
 
 import cpsnav
 from cpsnav.cli import main
+from cpsnav.deploy.certs import make_certs
 from cpsnav.errors import ConfigError
 from cpsnav.zenoh_session import free_port, write_credentials
 
@@ -70,6 +71,35 @@ def test_every_command_refuses_plain_tcp_off_loopback_in_one_line(tmp_path, caps
     for argv in commands:
         assert main(argv) == 2, argv
         assert capsys.readouterr().err.splitlines() == refusal
+    assert not list(tmp_path.glob("run*/*"))  # refused before anything started
+
+
+def test_every_command_refuses_tls_without_its_certificates_in_one_line(tmp_path, capsys):
+    ep = "tls/10.0.0.1:7447"
+    certs = tmp_path / "certs"
+    make_certs(certs, ["router"])  # none for the nodes or the launcher
+    run = ["run", FIG20, "--set", _deployment(ep), "--out", str(tmp_path / "run")]
+    agent = ["agent", "plant", "--config", FIG20, "--run", "r", "--connect", ep]
+    refusals = [
+        (["router", "--listen", ep], f"endpoint {ep}: tls needs certificates (--certs DIR, "
+                                     f"made by `cpsnav certs DIR`)"),
+        (agent, f"endpoint {ep}: tls needs certificates (--certs DIR, made by `cpsnav certs "
+                f"DIR`)"),
+        (run, f"endpoint {ep}: tls needs certificates (--certs DIR, made by `cpsnav certs "
+              f"DIR`)"),
+        ([*agent, "--certs", str(certs)], f"--certs {certs}: no plant.pem (make it with "
+                                          f"`cpsnav certs {certs} --names plant`)"),
+        ([*run, "--certs", str(certs)], f"--certs {certs}: no launcher.pem (make it with "
+                                        f"`cpsnav certs {certs} --names launcher`)"),
+        (["router", "--listen", ep, "--acl", str(tmp_path / "acl.json5")],
+         f"--acl {tmp_path / 'acl.json5'}: its subjects are certificate names; give --certs "
+         f"DIR too"),
+        (["run", FIG20, "--certs", str(certs), "--out", str(tmp_path / "run")],
+         f"--certs {certs}: a run on one host stays on loopback; only a deployment over "
+         f"several hosts uses certificates")]
+    for argv, message in refusals:
+        assert main(argv) == 2, argv
+        assert capsys.readouterr().err.splitlines() == ["cpsnav: config error:", message]
     assert not list(tmp_path.glob("run*/*"))  # refused before anything started
 
 

@@ -4,19 +4,20 @@ over plain TCP (--insecure) and over mutual TLS with the graph's access control.
 The hosts are network namespaces on one bridged LAN that the test makes and always removes
 (tests/netns.py, 10.77.0.0/24 inside them only): `router` runs `cpsnav router` on
 10.77.0.1:7447, `robot` the sensor, guidance and plant (`cpsnav agent NAME`), and `base` the
-launcher (`cpsnav run`) with the controller, the monitor and the recorder, all with one
-shared credentials file (`cpsnav credentials`). In the first run their links are plain TCP
-off loopback, so every command is given --insecure; without it the launcher refuses to
-start. `cpsnav verify` then replays the split run on one host. The scenario is the shipped
-configs/examples/fig20_two_hosts.yaml (Fig. 20 in full, 30 s of simulated time, with its
-deployment; test_hosts.py checks it is Fig. 20).
-The TLS run (`cpsnav certs` with the router's address as its SAN, `cpsnav deploy acl`, the
-router on tls/10.77.0.1:7447 with --certs and --acl, everyone else with --certs and no
---insecure; TLS_DURATION_S of simulated time, to keep the file near two minutes) has three
-intruders during the run (tests/intruder.py): a session with no certificate and one with
-another authority's, which must hear none of the run, and a process with the guidance
-certificate that forges the controller's batches and the plant's stop, which the router's
-access control must refuse: the content hash still equals in process.
+launcher (`cpsnav run`) with the controller, the monitor and the recorder. The scenario is
+the shipped configs/examples/fig20_two_hosts.yaml (Fig. 20 in full, 30 s of simulated time,
+with its deployment; test_hosts.py checks it is Fig. 20).
+- Plain TCP: every process has one shared credentials file (`cpsnav credentials`) and, the
+  links being off loopback, --insecure; without it the launcher refuses to start. `cpsnav
+  verify` then replays the split run on one host.
+- TLS: `cpsnav certs` (the router's certificate names its address), `cpsnav deploy acl`,
+  the router on tls/10.77.0.1:7447 with --certs and --acl, everyone else with --certs and
+  no --insecure, no credentials. Three intruders are there during the whole run
+  (tests/intruder.py): a session with no certificate and one with another authority's,
+  which must link with no one and hear nothing (they also subscribe to what a sensor
+  certificate may hear), and a process with our `guidance` certificate that keeps forging
+  the controller's batches and the plant's stop, which the router's access control must
+  refuse: no malformed message anywhere, and the content hash still equals in process.
 Needs root and `ip`: without them the tests fail, saying so.
 """
 
@@ -42,7 +43,6 @@ RUN_ID = "multihost-fig20"
 TIMEOUT_S = 120.0
 TLS_ROUTER = f"tls/{netns.address(0)}:7447"
 TLS_RUN_ID = "multihost-tls"
-TLS_DURATION_S = 10.0  # simulated seconds of the TLS run (Fig. 20 runs 30)
 FORGED = ["out/controller/batch", "in/plant/stop"]  # another node's output, the stop
 SENSOR_INPUTS = ["out/plant/batch", "in/sensor/**"]  # what a sensor certificate may hear
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -159,8 +159,7 @@ def test_fig20_over_tls_with_the_acl_keeps_intruders_out(tmp_path):
     _cli("certs", str(theirs), "--names", "sensor")  # another authority
     acl = tmp_path / "acl.json5"
     _cli("deploy", "acl", scenario, "--out", str(acl))
-    common = ["--connect", TLS_ROUTER, "--run", TLS_RUN_ID, "--certs", str(certs),
-              "--duration", str(TLS_DURATION_S)]
+    common = ["--connect", TLS_ROUTER, "--run", TLS_RUN_ID, "--certs", str(certs)]
     prefix = f"cpsnav/{TLS_RUN_ID}"
     out = tmp_path / "run"
     start = time.monotonic()
@@ -205,8 +204,8 @@ def test_fig20_over_tls_with_the_acl_keeps_intruders_out(tmp_path):
     assert summary["endpoint"] == TLS_ROUTER and summary["run_id"] == TLS_RUN_ID
     assert summary["malformed_dropped"] == {}  # no forged batch reached a node
     inproc = cpsnav.run(cpsnav.load_scenario(scenario), tmp_path / "inproc",
-                        transport="inproc", duration=TLS_DURATION_S)
-    print(f"\nfig20 ({TLS_DURATION_S:g} s) over TLS + ACL, 3 namespaces: "
+                        transport="inproc")
+    print(f"\nfig20 over TLS + ACL, 3 namespaces: "
           f"{summary['content_hash']} (in process: {inproc.content_hash}); {wall:.1f} s; "
           f"intruders {reports}")
     assert summary["content_hash"] == inproc.content_hash
