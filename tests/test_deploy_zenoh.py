@@ -32,6 +32,7 @@ from cpsnav.zenoh_session import (
     close_quietly,
     free_port,
     router_config,
+    write_credentials,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -253,3 +254,17 @@ def test_under_the_policy_a_session_without_a_certificate_may_do_nothing(certs):
         time.sleep(SETTLE_S)
         assert at_guidance.payloads == [b"frame"]
         assert at_local.payloads == [b"forged"]  # its own put, delivered locally
+
+
+def test_with_certificates_and_credentials_a_session_needs_both(certs, tmp_path):
+    ours, theirs = write_credentials(tmp_path / "ours"), write_credentials(tmp_path / "theirs")
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    with ExitStack() as stack:
+        _open(stack, router_config([endpoint], ours, False, certs=certs))
+        both = _open(stack, client_config(endpoint, ours, False, certs, "sensor"))
+        assert len(both.info.routers_zid()) == 1
+        for auth in (theirs, None):  # a certificate alone is not enough
+            config = client_config(endpoint, auth, False, certs, "guidance")
+            config.insert_json5("connect/timeout_ms", "0")
+            with pytest.raises(zenoh.ZError, match="Unable to connect"):
+                zenoh.open(config)

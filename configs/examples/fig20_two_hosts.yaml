@@ -1,8 +1,9 @@
 # Paper Fig. 20 (configs/paper/fig20_burst_loss.yaml, the same scenario) deployed as in the
 # paper's set-up (README, "Deploying on several machines"): the sensor, guidance and plant on
 # the robot's computer, the controller and the monitor on a base station that also runs the
-# launcher and its recorder, all through one Zenoh router. Replace the router's address, or
-# give every command `--connect tcp/HOST:PORT`. Same content hash as in process.
+# launcher and its recorder, all through one Zenoh router, over mutual TLS (`--certs DIR`).
+# Replace the router's address, or give every command `--connect tls/HOST:PORT` (or, with
+# --insecure on a network you trust, tcp/HOST:PORT). Same content hash as in process.
 name: fig20_two_hosts
 world:
   obstacles:
@@ -30,7 +31,7 @@ run:
   mode: lockstep
   transport: zenoh
 deployment:
-  router: tcp/10.0.0.1:7447
+  router: tls/10.0.0.1:7447
   hosts:
     robot: [sensor, guidance, plant]
     base: [controller, monitor]
