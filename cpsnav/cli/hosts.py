@@ -141,7 +141,8 @@ def _credentials(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("router", help="a Zenoh router for a run over several hosts")
     p.add_argument("-l", "--listen", action="append", metavar="EP",
-                   help="where to listen, tcp/ADDR:PORT (repeatable; replaces the config's)")
+                   help="where to listen, tls/ADDR:PORT or tcp/ADDR:PORT (repeatable; replaces "
+                        "the config's)")
     p.add_argument("-c", "--config", metavar="FILE",
                    help="a zenohd json5 config to start from (multicast scouting is off)")
     p.add_argument("--auth", metavar="FILE", type=Path,
