@@ -20,7 +20,7 @@ live status line (~4 Hz, `\\r`) on stderr shows sim time, real-time factor, loss
 monitor's state. `live_port`: the recorder also serves the run to Foxglove on
 127.0.0.1:live_port (cpsnav.record.live), the URL said on stderr before the run starts.
 
-A run over several hosts (the scenario's `deployment:` section, a cpsnav.api.Hosts given):
+A run over several hosts (the scenario's `deployment:` section, a cpsnav.Hosts given):
 every session of the run is a client of the router (`deployment.router` or `Hosts.connect`);
 the launcher starts the recorder and the nodes of its own host group, each other group's
 nodes are started on their host (`cpsnav agent NAME --run RUN_ID`) under the same run id,
@@ -53,6 +53,7 @@ from cpsnav.config import ScenarioConfig, digest
 from cpsnav.deploy.tls import LAUNCHER, check_secure, tls_settings
 from cpsnav.errors import ConfigError, Interrupted
 from cpsnav.graph import Graph
+from cpsnav.hosts import Hosts
 from cpsnav.nodes import node_factory
 from cpsnav.record import Recorder, live
 from cpsnav.record.recorder_process import RecorderProcess
@@ -137,7 +138,7 @@ def run(config: ScenarioConfig, out_dir: Path | None, status: bool = True,
     Zenoh probe before each batch, and the summary gives their one-way latency beside the
     bus hops' (benchmarks/graph_speed.py). `live_port`: serve the run live to Foxglove
     (ConfigError before anything starts if foxglove-sdk is missing, the port is taken or
-    recording.mode is not `full`). `hosts` (a cpsnav.api.Hosts): how to join a run over
+    recording.mode is not `full`). `hosts` (a cpsnav.Hosts): how to join a run over
     several hosts (the scenario's deployment); ConfigError before anything starts if it
     cannot be (e.g. a plain link off loopback without `insecure`,
     cpsnav.deploy.tls.check_secure)."""
@@ -177,8 +178,7 @@ def run(config: ScenarioConfig, out_dir: Path | None, status: bool = True,
 
 def _routed(config: ScenarioConfig, hosts, run_id: str):
     """The Routed run of a scenario with a deployment over Zenoh (None: a run on this
-    host); ConfigError if it cannot be joined as `hosts` (a cpsnav.api.Hosts) says."""
-    from cpsnav.api import Hosts
+    host); ConfigError if it cannot be joined as `hosts` (a cpsnav.Hosts) says."""
     from cpsnav.runtime.zenoh_run import Routed
 
     wire.run_prefix(run_id)  # a valid id

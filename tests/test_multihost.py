@@ -87,6 +87,22 @@ def _stop(procs: list[subprocess.Popen]) -> None:
         p.wait()
 
 
+def _split_run(ns: dict[str, str], scenario: str, args: list[str], out: Path,
+               procs: list[subprocess.Popen], tmp_path: Path) -> None:
+    """The robot group's agents in their namespace, the launcher (the base group) in its
+    own, with `args` (router, run id, security) for all; each must end the run with 0."""
+    agents = {name: _start(_cpsnav(ns["robot"], "agent", name, "--config", scenario, *args),
+                           tmp_path / f"{name}.log")
+              for name in HOSTS["robot"]}
+    procs += agents.values()
+    launcher = subprocess.run(_cpsnav(ns["base"], "run", scenario, *args, "--out", str(out)),
+                              cwd=ROOT, capture_output=True, text=True, timeout=TIMEOUT_S,
+                              env=ENV)
+    assert launcher.returncode == 0, launcher.stdout + launcher.stderr
+    for name, proc in agents.items():  # they leave with the run
+        assert proc.wait(30) == 0, (tmp_path / f"{name}.log").read_text()
+
+
 def test_fig20_over_three_hosts_hashes_as_in_process(tmp_path):
     scenario = str(SCENARIO)
     connect = ["--connect", ROUTER]  # the scenario's router is a placeholder
@@ -112,19 +128,8 @@ def test_fig20_over_three_hosts_hashes_as_in_process(tmp_path):
                                     "--insecure"), router_log)
             procs.append(router)
             _wait_for_line(router_log, "cpsnav router: listening", router, 60)
-            agents = {name: _start(_cpsnav(ns["robot"], "agent", name, "--config", scenario,
-                                           *connect, "--run", RUN_ID, *auth, "--insecure"),
-                                   tmp_path / f"{name}.log")
-                      for name in HOSTS["robot"]}
-            procs += agents.values()
-            launcher = subprocess.run(
-                _cpsnav(ns["base"], "run", scenario, *connect, "--run", RUN_ID, *auth,
-                        "--insecure", "--out", str(out)),
-                cwd=ROOT, capture_output=True, text=True, timeout=TIMEOUT_S,
-                env={**os.environ, "PYTHONPATH": str(ROOT)})
-            assert launcher.returncode == 0, launcher.stdout + launcher.stderr
-            for name, proc in agents.items():  # they leave with the run
-                assert proc.wait(30) == 0, (tmp_path / f"{name}.log").read_text()
+            _split_run(ns, scenario, [*connect, "--run", RUN_ID, *auth, "--insecure"], out,
+                       procs, tmp_path)
         finally:
             _stop(procs)
     wall = time.monotonic() - start
@@ -184,16 +189,7 @@ def test_fig20_over_tls_with_the_acl_keeps_intruders_out(tmp_path):
             procs += [p for p, _ in started.values()]
             for proc, log in started.values():
                 _wait_for_line(log, "ready", proc, 60)
-            agents = {name: _start(_cpsnav(ns["robot"], "agent", name, "--config", scenario,
-                                           *common), tmp_path / f"{name}.log")
-                      for name in HOSTS["robot"]}
-            procs += agents.values()
-            launcher = subprocess.run(
-                _cpsnav(ns["base"], "run", scenario, *common, "--out", str(out)),
-                cwd=ROOT, capture_output=True, text=True, timeout=TIMEOUT_S, env=ENV)
-            assert launcher.returncode == 0, launcher.stdout + launcher.stderr
-            for name, proc in agents.items():
-                assert proc.wait(30) == 0, (tmp_path / f"{name}.log").read_text()
+            _split_run(ns, scenario, common, out, procs, tmp_path)
             reports = {who: _intruder_report(p, log) for who, (p, log) in started.items()}
         finally:
             _stop(procs)
