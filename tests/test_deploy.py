@@ -14,11 +14,11 @@ from cryptography.x509.oid import NameOID
 
 import cpsnav
 from cpsnav.cli import main
-from cpsnav.deploy.acl import acl_policy
 from cpsnav.deploy.certs import make_certs
 from cpsnav.deploy.tls import check_secure, is_loopback, load_policy, tls_settings
 from cpsnav.errors import ConfigError
 from cpsnav.nodes import resolve_graph
+from cpsnav.runtime.acl import acl_policy
 
 ROOT = Path(__file__).resolve().parents[1]
 FIG20 = ROOT / "configs/paper/fig20_burst_loss.yaml"

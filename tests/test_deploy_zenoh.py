@@ -20,12 +20,12 @@ import pytest
 import zenoh
 
 import cpsnav
-from cpsnav.deploy.acl import acl_policy
 from cpsnav.deploy.certs import make_certs
 from cpsnav.deploy.tls import apply_tls
 from cpsnav.errors import ConfigError
 from cpsnav.nodes import resolve_graph
 from cpsnav.runtime import wire
+from cpsnav.runtime.acl import acl_policy
 from cpsnav.zenoh_session import (
     TokenWatch,
     client_config,

@@ -1,5 +1,5 @@
 """`cpsnav deploy acl CONFIG`: the Zenoh access-control policy of a scenario's graph
-(cpsnav.deploy.acl), as a Zenoh config file `{"access_control": {...}}` that a router loads
+(cpsnav.runtime.acl), as a Zenoh config file `{"access_control": {...}}` that a router loads
 (cpsnav.deploy.tls.apply_acl, or zenohd's own config)."""
 
 import argparse
@@ -8,8 +8,8 @@ import sys
 
 from cpsnav.api import load_scenario
 from cpsnav.atomic import write_json_atomic
-from cpsnav.deploy.acl import ANY_RUN, acl_policy
 from cpsnav.nodes import resolve_graph
+from cpsnav.runtime.acl import ANY_RUN, acl_policy
 
 
 def _acl(args: argparse.Namespace) -> int:
