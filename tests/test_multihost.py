@@ -103,6 +103,17 @@ def _split_run(ns: dict[str, str], scenario: str, args: list[str], out: Path,
         assert proc.wait(30) == 0, (tmp_path / f"{name}.log").read_text()
 
 
+def _split_summary(out: Path, router: str, run_id: str) -> dict:
+    """The split run's summary, once its namespaces are gone: completed through `router` as
+    run `run_id`, no message dropped as malformed."""
+    assert not [n for n in netns.namespaces() if n.startswith(f"{netns.PREFIX}{os.getpid()}-")]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed", summary["error"]
+    assert summary["endpoint"] == router and summary["run_id"] == run_id
+    assert summary["malformed_dropped"] == {}
+    return summary
+
+
 def test_fig20_over_three_hosts_hashes_as_in_process(tmp_path):
     scenario = str(SCENARIO)
     connect = ["--connect", ROUTER]  # the scenario's router is a placeholder
@@ -133,11 +144,7 @@ def test_fig20_over_three_hosts_hashes_as_in_process(tmp_path):
         finally:
             _stop(procs)
     wall = time.monotonic() - start
-    assert not [n for n in netns.namespaces() if n.startswith(f"{netns.PREFIX}{os.getpid()}-")]
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "completed", summary["error"]
-    assert summary["endpoint"] == ROUTER and summary["run_id"] == RUN_ID
-    assert summary["malformed_dropped"] == {}
+    summary = _split_summary(out, ROUTER, RUN_ID)
     assert set(summary["agent_exit_status"]) == set(HOSTS["base"])  # the others ran elsewhere
     inproc = cpsnav.run(cpsnav.load_scenario(scenario), tmp_path / "inproc",
                         transport="inproc")
@@ -194,11 +201,7 @@ def test_fig20_over_tls_with_the_acl_keeps_intruders_out(tmp_path):
         finally:
             _stop(procs)
     wall = time.monotonic() - start
-    assert not [n for n in netns.namespaces() if n.startswith(f"{netns.PREFIX}{os.getpid()}-")]
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "completed", summary["error"]
-    assert summary["endpoint"] == TLS_ROUTER and summary["run_id"] == TLS_RUN_ID
-    assert summary["malformed_dropped"] == {}  # no forged batch reached a node
+    summary = _split_summary(out, TLS_ROUTER, TLS_RUN_ID)  # no forged batch reached a node
     inproc = cpsnav.run(cpsnav.load_scenario(scenario), tmp_path / "inproc",
                         transport="inproc")
     print(f"\nfig20 over TLS + ACL, 3 namespaces: "
