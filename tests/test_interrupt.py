@@ -43,9 +43,23 @@ def _upto(messages: dict, t_ns: int) -> dict:
             for topic in TOPICS}
 
 
-def _interrupt(proc: subprocess.Popen, sig: signal.Signals, after_s: float) -> float:
-    """Send `sig` after `after_s`; the seconds the launcher took to exit."""
+def _wait_running(proc: subprocess.Popen) -> None:
+    """Read the launcher's status lines until its simulated time has passed 0 (start-up,
+    whose length varies, is over)."""
+    for line in proc.stderr:
+        words = line.split()
+        if len(words) > 1 and words[0] == "t" and float(words[1].split("/")[0]) > 0:
+            return
+    raise AssertionError(f"the run ended before it started (exit {proc.wait()})")
+
+
+def _interrupt(proc: subprocess.Popen, sig: signal.Signals, after_s: float,
+               once_running: bool = False) -> float:
+    """Send `sig` after `after_s` (counted from the run's start if `once_running`); the
+    seconds the launcher took to exit."""
     try:
+        if once_running:
+            _wait_running(proc)
         time.sleep(after_s)
         assert proc.poll() is None, proc.stderr.read()
         sent = time.monotonic()
@@ -85,7 +99,8 @@ def test_interrupt_stops_in_sim_time(tmp_path: Path, sig: signal.Signals) -> Non
 
 
 def test_an_interrupt_in_realtime_stops_every_agent_at_one_step(tmp_path: Path) -> None:
-    took = _interrupt(_run(tmp_path / "rt", 60, "--mode", "realtime"), signal.SIGINT, 4.0)
+    took = _interrupt(_run(tmp_path / "rt", 60, "--mode", "realtime"), signal.SIGINT, 1.0,
+                      once_running=True)
     assert took < 2.0, f"exit took {took:.2f} s"
     summary = json.loads((tmp_path / "rt" / "summary.json").read_text())
     assert summary["status"] == "aborted" and "SIGINT" in summary["error"]
