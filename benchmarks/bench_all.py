@@ -16,6 +16,8 @@ import sys
 import time
 from pathlib import Path
 
+from targets import PREFIX
+
 HERE = Path(__file__).resolve().parent
 # (script, its arguments, its arguments with --quick)
 SCRIPTS = [
@@ -40,7 +42,7 @@ def run(script: str, args: list[str]) -> tuple[int, list[str], float]:
         sys.stdout.write(line)
         sys.stdout.flush()
         if VERDICT.search(line):
-            lines.append(line.strip().removeprefix("TARGET "))
+            lines.append(line.strip().removeprefix(PREFIX))
     return proc.wait(), lines, time.monotonic() - start
 
 

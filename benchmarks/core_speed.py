@@ -25,6 +25,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from targets import target
 
 from cpsnav.config import (
     Box,
@@ -91,12 +92,12 @@ def interleaved_medians(fn, args: list, reference, warmup: int = 20) -> tuple[fl
     return statistics.median(times[0]), statistics.median(times[1])
 
 
-def report(name: str, fn, args: list, reference, target: float | None) -> None:
+def report(name: str, fn, args: list, reference, bound: float | None) -> None:
     ms, ref_ms = (1e3 * t for t in interleaved_medians(fn, args, reference))
     ratio = ms / ref_ms
-    verdict = "" if target is None else (
-        f"  target <= {target:.1f}  {'PASS' if ratio <= target else 'MISS'}")
-    print(f"{name:52s} {ms:6.3f} ms  gather {ref_ms:6.3f} ms  ratio {ratio:5.2f}{verdict}")
+    print(f"{name:52s} {ms:6.3f} ms  gather {ref_ms:6.3f} ms  ratio {ratio:5.2f}")
+    if bound is not None:
+        print(target(f"{name}: time / one gather", ratio, "<=", bound))
 
 
 def consumed(sensor: SensorConfig, obstacles: list, path: list, label: str) -> None:

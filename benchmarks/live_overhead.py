@@ -16,12 +16,13 @@ larger than the live view's cost.
 """
 
 import argparse
-import socket
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from targets import target
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -31,6 +32,7 @@ from cpsnav.nodes import node_factory  # noqa: E402
 from cpsnav.record import Recorder, live  # noqa: E402
 from cpsnav.runtime.inproc import run_inproc  # noqa: E402
 from cpsnav.runtime.sink import ListSink  # noqa: E402
+from cpsnav.zenoh_session import free_port  # noqa: E402
 
 CONFIG = ROOT / "configs" / "paper" / "fig20_burst_loss.yaml"
 TARGETS = {"absent": 1.10, "reading": 2.0}
@@ -56,12 +58,6 @@ async def main():
     print(got, flush=True)
 asyncio.run(main())
 """
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind((live.HOST, 0))
-        return s.getsockname()[1]
 
 
 def _timed(log, totals: dict, name: str):
@@ -119,8 +115,9 @@ def main() -> int:
     print(f"plain    {spent['plain'] / n / 1e3:7.2f} us per Sink call")
     for name, ns in handing.items():
         ratio = (spent["plain"] + ns) / spent["plain"]
-        print(f"{name:8s} {ns / n / 1e3:7.2f} us per call to the live server  x{ratio:.3f}  "
-              f"{'PASS' if ratio <= TARGETS[name] else 'MISS'} (target {TARGETS[name]})")
+        print(f"{name:8s} {ns / n / 1e3:7.2f} us per call to the live server")
+        print(target(f"live view, {name} client: recorder time with / without", ratio, "<=",
+                     TARGETS[name], fmt=".3f"))
     return 0
 
 

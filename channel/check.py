@@ -55,10 +55,7 @@ def parameters(spec: LossSpec, model: LossModel, sent_s: list[float]) -> dict | 
 def check_switches(spec: LossSpec, span_s: float) -> None:
     """A timed model over `span_s` must draw at most MAX_SWITCHES sojourns (else it would
     run for hours); ConfigError saying how many it would draw."""
-    if not isinstance(spec, TimedSpec) or math.isinf(spec.mean_good_s):
-        return
-    switches = 2 * span_s / (spec.mean_good_s + spec.mean_bad_s)
-    if switches > MAX_SWITCHES:
+    if isinstance(spec, TimedSpec) and (switches := spec.switches(span_s)) > MAX_SWITCHES:
         raise ConfigError(f"--n / --rate-hz span {span_s:.3g} s, about {switches:.3g} state "
                           f"switches of {spec.kind} (at most {MAX_SWITCHES:.0e}): raise "
                           f"--rate-hz or lower --n")

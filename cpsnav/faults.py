@@ -203,13 +203,17 @@ class FaultEvent:
                 "target": self.target, "phase": self.phase}
 
 
+def target(f: FaultConfig) -> str:
+    """What fault `f` acts on: its node or its edge."""
+    return getattr(f, "node", None) or f.edge
+
+
 def events(faults: list[FaultConfig]) -> list[FaultEvent]:
     """Every fault's start and end (a crash without restart has none), in time order."""
     out = []
     for i, f in enumerate(faults):
-        target = getattr(f, "node", None) or f.edge
         start, end = _window_ns(f)
-        out.append(FaultEvent(start, i, f.kind, target, "start"))
+        out.append(FaultEvent(start, i, f.kind, target(f), "start"))
         if end is not None:
-            out.append(FaultEvent(end, i, f.kind, target, "end"))
+            out.append(FaultEvent(end, i, f.kind, target(f), "end"))
     return sorted(out, key=lambda e: (e.t_ns, e.index, e.phase != "end"))

@@ -27,20 +27,22 @@ def holds_run(path: Path) -> bool:
     return any((path / name).exists() for name in RUN_FILES)
 
 
-def check_free(out_dir: Path, overwrite: bool) -> None:
-    """ConfigError unless `out_dir` is absent, empty or, with `overwrite`, a run's folder."""
+def check_free(out_dir: Path, overwrite: bool) -> bool:
+    """ConfigError unless `out_dir` is absent, empty or, with `overwrite`, a run's folder;
+    True in that last case (a run to replace)."""
     if not out_dir.exists():
-        return
+        return False
     if not out_dir.is_dir():
         raise ConfigError(f"{out_dir}: exists and is not a folder")
     if not any(out_dir.iterdir()):
-        return
+        return False
     if not holds_run(out_dir):
         raise ConfigError(f"{out_dir}: exists and holds no run; not replaced "
                           f"(give another --out)")
     if not overwrite:
         raise ConfigError(f"{out_dir}: holds a run already; pass --overwrite "
                           f"(overwrite=True) to replace it once the new run is written")
+    return True
 
 
 def _locked(path: Path) -> int:
@@ -89,8 +91,7 @@ class Staging:
     def commit(self, overwrite: bool) -> None:
         """Move the finished run into place (ConfigError if `out_dir` was taken meanwhile
         and `overwrite` is not given)."""
-        check_free(self.out_dir, overwrite)
-        if not (self.out_dir.exists() and any(self.out_dir.iterdir())):
+        if not check_free(self.out_dir, overwrite):
             os.replace(self.path, self.out_dir)
             return
         old = self.out_dir.with_name(f"{self.out_dir.name}{REPLACED}{self.run_id}")

@@ -6,14 +6,14 @@ import argparse
 import json
 import sys
 
-from cpsnav.api import load_scenario
 from cpsnav.atomic import write_json_atomic
 from cpsnav.nodes import resolve_graph
+from cpsnav.overrides import load_config
 from cpsnav.runtime.acl import ANY_RUN, acl_policy
 
 
 def _acl(args: argparse.Namespace) -> int:
-    graph = resolve_graph(load_scenario(args.config), args.config)
+    graph = resolve_graph(load_config(args.config, []), args.config)
     policy = {"access_control": acl_policy(graph, args.prefix)}
     if args.out is None:
         json.dump(policy, sys.stdout, indent=2)

@@ -34,10 +34,11 @@ def _sweep(args: argparse.Namespace) -> int:
     from cpsnav.sweep.report import write_sweep_report
     from cpsnav.sweep.run import plan_sweep, print_failures, run_sweep
 
-    plan_sweep(args.file, args.transport)  # a bad sweep file creates no folder
+    plan = plan_sweep(args.file, args.transport)  # a bad sweep file creates no folder
     result = run_sweep(args.file, out_folder(args.out), workers=args.workers,
                        executor=args.executor, scheduler=args.scheduler,
-                       transport=args.transport, keep=args.keep, timeout_s=args.timeout)
+                       transport=args.transport, keep=args.keep, timeout_s=args.timeout,
+                       plan=plan)
     figures = write_sweep_report(result.root)
     runs = len(result.plan.runs)
     print(f"sweep {result.plan.name}: {runs} runs ({result.ran} run now, "

@@ -81,22 +81,31 @@ def _builder(subject: x509.Name, issuer: x509.Name, public_key,
             .not_valid_after(now + datetime.timedelta(days=days)))
 
 
+def _key_usage(ca: bool) -> x509.KeyUsage:
+    """Signatures only; an authority's also signs certificates and revocation lists."""
+    return x509.KeyUsage(digital_signature=True, key_cert_sign=ca, crl_sign=ca,
+                         content_commitment=False, key_encipherment=False,
+                         data_encipherment=False, key_agreement=False, encipher_only=False,
+                         decipher_only=False)
+
+
+def _write_pair(folder: Path, name: str, key, cert: x509.Certificate) -> None:
+    """Write `name`'s key (0600) and certificate (PEM) into `folder`."""
+    paths = cert_paths(folder, name)
+    _write_key(paths.key, key)
+    write_bytes_atomic(paths.cert, cert.public_bytes(serialization.Encoding.PEM))
+
+
 def _new_ca(folder: Path, days: int) -> tuple[ec.EllipticCurvePrivateKey, x509.Certificate]:
     key = ec.generate_private_key(ec.SECP256R1())
     name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, "cpsnav deployment CA")])
     ski = x509.SubjectKeyIdentifier.from_public_key(key.public_key())
     cert = (_builder(name, name, key.public_key(), days)
             .add_extension(x509.BasicConstraints(ca=True, path_length=0), critical=True)
-            .add_extension(x509.KeyUsage(digital_signature=True, key_cert_sign=True,
-                                         crl_sign=True, content_commitment=False,
-                                         key_encipherment=False, data_encipherment=False,
-                                         key_agreement=False, encipher_only=False,
-                                         decipher_only=False), critical=True)
+            .add_extension(_key_usage(ca=True), critical=True)
             .add_extension(ski, critical=False)
             .sign(key, hashes.SHA256()))
-    paths = cert_paths(folder, CA)
-    _write_key(paths.key, key)
-    write_bytes_atomic(paths.cert, cert.public_bytes(serialization.Encoding.PEM))
+    _write_pair(folder, CA, key, cert)
     return key, cert
 
 
@@ -116,11 +125,7 @@ def _sign(folder: Path, name: str, sans: Iterable[str], ca_key, ca_cert: x509.Ce
     names = [x509.DNSName(name), *(_san(s) for s in sans)]
     cert = (_builder(_subject(name), ca_cert.subject, key.public_key(), days)
             .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
-            .add_extension(x509.KeyUsage(digital_signature=True, key_cert_sign=False,
-                                         crl_sign=False, content_commitment=False,
-                                         key_encipherment=False, data_encipherment=False,
-                                         key_agreement=False, encipher_only=False,
-                                         decipher_only=False), critical=True)
+            .add_extension(_key_usage(ca=False), critical=True)
             .add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.SERVER_AUTH,
                                                   ExtendedKeyUsageOID.CLIENT_AUTH]),
                            critical=False)
@@ -129,9 +134,7 @@ def _sign(folder: Path, name: str, sans: Iterable[str], ca_key, ca_cert: x509.Ce
             .add_extension(x509.AuthorityKeyIdentifier.from_issuer_public_key(
                 ca_key.public_key()), critical=False)
             .sign(ca_key, hashes.SHA256()))
-    paths = cert_paths(folder, name)
-    _write_key(paths.key, key)
-    write_bytes_atomic(paths.cert, cert.public_bytes(serialization.Encoding.PEM))
+    _write_pair(folder, name, key, cert)
 
 
 def make_certs(folder: str | os.PathLike, names: Iterable[str],

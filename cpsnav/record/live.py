@@ -16,13 +16,12 @@ most STOP_WAIT_S for the clients. foxglove-sdk is an optional dependency (the `l
 (foxglove-sdk 0.30).
 """
 
-import json
 import socket
 import threading
 from typing import Any
 
 from cpsnav.errors import ConfigError
-from cpsnav.record.mcap_out import SCHEMAS, McapOut, fate_data
+from cpsnav.record.mcap_out import McapOut, fate_data, schema_data
 
 HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
@@ -93,10 +92,10 @@ class LiveServer:
 
     def _new_channel(self, topic: str, schema: str):
         """A live channel of `topic`: `json` messages of the jsonschema named `schema`."""
-        data = json.dumps(SCHEMAS[schema], separators=(",", ":")).encode()
         return self._foxglove.Channel(
             topic, message_encoding="json", context=self._context,
-            schema=self._foxglove.Schema(name=schema, encoding="jsonschema", data=data))
+            schema=self._foxglove.Schema(name=schema, encoding="jsonschema",
+                                         data=schema_data(schema)))
 
     def log(self, channel, t_ns: int, data: bytes, latched: bool = False) -> None:
         if latched:
@@ -120,20 +119,18 @@ class LiveOut:
 
     def __init__(self, out: McapOut, server: LiveServer, latched: frozenset[str] = frozenset()):
         self._out, self._server, self._latched_topics = out, server, latched
-        self._live: dict[int, Any] = {}  # run.mcap channel id -> live channel
-        self._latched: set[int] = set()
+        self._live: dict[int, tuple[Any, bool]] = {}  # run.mcap channel -> live one, latched
 
     def channel(self, topic: str, schema: str) -> int:
         cid = self._out.channel(topic, schema)
         if cid not in self._live:
-            self._live[cid] = self._server.channel(topic, schema)
-            if topic in self._latched_topics:
-                self._latched.add(cid)
+            self._live[cid] = (self._server.channel(topic, schema), topic in self._latched_topics)
         return cid
 
     def write(self, channel: int, t_ns: int, data: bytes, sequence: int = 0) -> None:
         self._out.write(channel, t_ns, data, sequence)
-        self._server.log(self._live[channel], t_ns, data, channel in self._latched)
+        live, latched = self._live[channel]
+        self._server.log(live, t_ns, data, latched)
 
     def write_fate(self, channel: int, t_ns: int, record, text: str, sequence: int) -> None:
         self.write(channel, t_ns, fate_data(record, text), sequence)

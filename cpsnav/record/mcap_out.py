@@ -113,6 +113,11 @@ SCHEMAS: dict[str, dict] = {
                           target=_STRING, phase=_STRING),
 }
 
+def schema_data(name: str) -> bytes:
+    """The compact JSON of the jsonschema `name`: what run.mcap and the live view declare."""
+    return json.dumps(SCHEMAS[name], separators=(",", ":")).encode()
+
+
 # --- message conversions -------------------------------------------------------------------
 
 
@@ -230,8 +235,7 @@ class McapOut:
         if cid is None:
             sid = self._schemas.get(schema)
             if sid is None:
-                data = json.dumps(SCHEMAS[schema], separators=(",", ":")).encode()
-                sid = self._writer.register_schema(schema, "jsonschema", data)
+                sid = self._writer.register_schema(schema, "jsonschema", schema_data(schema))
                 self._schemas[schema] = sid
             cid = self._writer.register_channel(topic, "json", sid)
             self._channels[topic] = cid

@@ -60,11 +60,6 @@ def _as_text(value: Any) -> str:
 _FOXGLOVE_SCHEMA = {Pose: "foxglove.PoseInFrame", DepthFrame: "foxglove.RawImage"}
 
 
-def _schema(msg: Message) -> str:
-    """The schema name of the channel that records messages like `msg`."""
-    return _schema_of(type(msg))
-
-
 def _schema_of(cls: type) -> str:
     return _FOXGLOVE_SCHEMA.get(cls) or f"cpsnav.{cls.__name__}"
 
@@ -252,7 +247,7 @@ class Recorder:
         """The channel of /<node>/<port> (registered with the schema of `msg` on first use)."""
         channel = self._channels.get((node, port))
         if channel is None:
-            channel = self._out.channel(f"/{node}/{port}", _schema(msg))
+            channel = self._out.channel(f"/{node}/{port}", _schema_of(type(msg)))
             self._channels[(node, port)] = channel
         return channel
 

@@ -299,7 +299,7 @@ class _BusFeed:
         except Rejected as e:  # dropped and counted (the summary's malformed_dropped)
             self.drops.count(key.split("/", 2)[2], e)
             return
-        stop = self.end_ns if self.stop_ns is None else self.stop_ns
+        stop = self._until
         for item, data in zip(head.emits, chunks, strict=True):
             if item.t_ns > stop:
                 self.after_stop += 1
@@ -314,9 +314,13 @@ class _BusFeed:
         self.progress[node] = head.progress
         self._check_finished()
 
+    @property
+    def _until(self) -> int:
+        """The last step time recorded: the end, or an interrupt's stop time."""
+        return self.end_ns if self.stop_ns is None else self.stop_ns
+
     def _check_finished(self) -> None:
-        stop = self.end_ns if self.stop_ns is None else self.stop_ns
-        if not self.reported and min(self.progress.values()) > stop:
+        if not self.reported and min(self.progress.values()) > self._until:
             self.reported = True
             _reply(self.out, {"finished": True, **self.state()})
 

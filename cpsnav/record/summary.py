@@ -31,7 +31,7 @@ from typing import Any
 from channel.records import RATE_STATE, FateRecord, LinkCounters
 from cpsnav.config import ScenarioConfig
 from cpsnav.control.tracking import tracking_error
-from cpsnav.faults import CORRUPT, DUPLICATE, PARTITION, REORDER
+from cpsnav.faults import CORRUPT, DUPLICATE, PARTITION, REORDER, target
 from cpsnav.loss_holds import CHECKS
 from cpsnav.messages import Collision, LossHold, Message, MonitorSample, Reference, Truth
 from cpsnav.record.monitor_summary import monitor_summary
@@ -180,7 +180,7 @@ class SummaryBuilder:
                 by_state = marked.setdefault(r.link, {})
                 by_state[r.state] = by_state.get(r.state, 0) + 1
         return {
-            "list": [{"kind": f.kind, "target": getattr(f, "node", None) or f.edge,
+            "list": [{"kind": f.kind, "target": target(f),
                       "at_s": f.at_s, "until_s": f.until_s} for f in config.faults],
             "messages": {link: dict(sorted(c.items())) for link, c in sorted(marked.items())},
             "rejected": dict(sorted(timing.get("fault_rejected", {}).items())),

@@ -73,7 +73,6 @@ class DepthCamera:
                 f"the lowest row looks behind the robot (value: {config.tilt_deg}, allowed: "
                 f"< {math.degrees(math.atan(1 / b.max())):.1f} for these intrinsics)"
             )
-        self._rz = rz
         hnorm = np.sqrt(rx * rx + ry * ry)
         self._inv_hnorm = (1.0 / hnorm).astype(np.float32)
         with np.errstate(divide="ignore"):

@@ -72,10 +72,12 @@ def open_executor(kind: str, workers: int, scheduler: str | None) -> Iterator[Ex
 def run_sweep(path: str | Path, out: str | Path, *, workers: int | None = None,
               executor: Literal["local", "dask"] = "local", scheduler: str | None = None,
               transport: Literal["inproc", "zenoh"] = "inproc", keep: Keep = "failures",
-              timeout_s: float | None = None, progress: bool = True) -> SweepOutcome:
-    """Run the sweep file at `path` into `out` (resuming what is there); what it did."""
+              timeout_s: float | None = None, progress: bool = True,
+              plan: Plan | None = None) -> SweepOutcome:
+    """Run the sweep file at `path` into `out` (resuming what is there); what it did.
+    `plan`: the file's plan_sweep(path, transport), if the caller has made it already."""
     start = time.monotonic()
-    plan = plan_sweep(path, transport)
+    plan = plan if plan is not None else plan_sweep(path, transport)
     store = SweepStore(out, plan)
     result = SweepOutcome(Path(out), plan)
     done: dict[int, list[str]] = {}
