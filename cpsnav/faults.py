@@ -24,7 +24,7 @@ import numpy as np
 
 from channel.link import Link
 from channel.records import COPY_STATE, FateRecord
-from cpsnav.fault_config import FaultConfig
+from cpsnav.fault_config import NODE_FAULTS, FaultConfig
 from cpsnav.node import NS_PER_S, Delivery, Emit, Node
 from cpsnav.seeding import named_rng, stable_hash
 
@@ -93,7 +93,7 @@ def with_node_faults(make: Callable[[str], Node],
                      faults: list[FaultConfig]) -> Callable[[str], Node]:
     """The factory `make`, wrapping each node that has crash or stall faults."""
     def build(name: str) -> Node:
-        mine = [f for f in faults if f.kind in ("crash", "stall") and f.node == name]
+        mine = [f for f in faults if f.kind in NODE_FAULTS and f.node == name]
         node = make(name)
         return FaultyNode(node, lambda: make(name), mine) if mine else node
     return build
@@ -104,7 +104,6 @@ def with_node_faults(make: Callable[[str], Node],
 
 @dataclass
 class _Active:
-    index: int  # in the scenario's faults list
     fault: FaultConfig
     window: tuple[int, int | None]
     rng: np.random.Generator
@@ -114,8 +113,7 @@ class EdgeFaults:
     """The edge faults of one edge, applied to its Link's records in send order."""
 
     def __init__(self, seed: int, faults: list[tuple[int, FaultConfig]]):
-        self.seed = seed
-        self._faults = [_Active(i, f, _window_ns(f), named_rng(seed, f"fault{i}"))
+        self._faults = [_Active(f, _window_ns(f), named_rng(seed, f"fault{i}"))
                         for i, f in faults]
 
     def _hits(self, a: _Active) -> bool:

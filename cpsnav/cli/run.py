@@ -93,7 +93,7 @@ def _run(args: argparse.Namespace) -> int:
                           f"deployment over several hosts uses certificates")
     auth = None if config.deployment is None else credentials(args)
     hosts = api.Hosts(args.connect, args.run, auth, args.insecure, args.certs)
-    summary = api.run(config, out_dir, record=record, status=True, overwrite=args.overwrite,
+    summary = api.run(config, out_dir, record=args.record, status=True, overwrite=args.overwrite,
                       live_port=live_port, hosts=hosts)
     print(format_summary(summary.data, out_dir))
     if not expectations:

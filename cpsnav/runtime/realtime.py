@@ -67,9 +67,8 @@ def graph_relay(graph: Graph, session: zenoh.Session, prefix: str, t0_ns: int,
 
     def emit_time(sample: zenoh.Sample, now: float) -> float:
         """t_send of a relayed emit: its step time (s), from its envelope."""
-        head = wire.unpack(None if sample.attachment is None else sample.attachment.to_bytes())
-        if not isinstance(head, wire.EmitHeader):
-            raise MessageError(f"expected an emit, got {type(head).__name__}")
+        att = b"" if sample.attachment is None else sample.attachment.to_bytes()
+        head = inbound.envelope(att, (wire.EmitHeader,))
         _check_step(head, now, graph.end_ns)
         return head.t_ns / NS_PER_S
 

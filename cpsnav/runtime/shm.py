@@ -36,7 +36,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 SHM_DIR = Path("/dev/shm")
-_SEGMENT = re.compile(r"\s(/dev/shm/[^/\s]+\.zenoh)(?: \(deleted\))?$")
+_SEGMENT = re.compile(r"\s(/dev/shm/[^/\s]+\.zenoh)$")  # a "(deleted)" one is gone
 
 
 def mapped_segments(pid: int) -> set[Path]:
@@ -50,7 +50,7 @@ def mapped_segments(pid: int) -> set[Path]:
     found = set()
     for line in lines:
         m = _SEGMENT.search(line)
-        if m and not line.endswith("(deleted)"):
+        if m:
             found.add(Path(m.group(1)))
     return found
 
@@ -96,9 +96,10 @@ def remove_unheld(paths: Iterable[Path], held_here_ok: Iterable[Path] = ()) -> l
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
-                if path not in here_ok or lock_holders(st.st_dev, st.st_ino) - {me}:
+                holders = lock_holders(st.st_dev, st.st_ino)
+                if path not in here_ok or holders - {me}:
                     continue  # a live process (another than this one) holds it
-                if not lock_holders(st.st_dev, st.st_ino):
+                if not holders:
                     continue  # not even this one: a lock we cannot read; leave it
             try:
                 now = os.lstat(path)

@@ -27,6 +27,7 @@ run id, and the run waits for their tokens like for the local ones'.
 import queue
 import time
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -224,12 +225,10 @@ def run_zenoh(graph: Graph, mode: str, prefix: str, recorder,
     map, once all are alive and again before they are stopped (the caller removes them after
     the run, cpsnav.runtime.shm). `digest`: the scenario's (cpsnav.config.digest), which
     every agent's must be (None: not checked)."""
-    if routed is not None:
-        return _run(graph, mode, prefix, recorder, agent_commands, log_dir, line, timing,
-                    routed.auth, segments or SegmentLog(), routed, digest)
-    with run_credentials() as auth:
+    credentials = run_credentials() if routed is None else nullcontext(routed.auth)
+    with credentials as auth:
         return _run(graph, mode, prefix, recorder, agent_commands, log_dir, line, timing, auth,
-                    segments or SegmentLog(), None, digest)
+                    segments or SegmentLog(), routed, digest)
 
 
 def _run(graph: Graph, mode: str, prefix: str, recorder,
