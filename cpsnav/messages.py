@@ -7,6 +7,7 @@ message gives the same bytes in every process, which the content hash relies on.
 `decode` raises MessageError on anything malformed; receivers drop and count such input.
 """
 
+import operator
 import struct
 from dataclasses import dataclass, fields
 from typing import ClassVar
@@ -228,7 +229,8 @@ def _struct_for(cls: type) -> struct.Struct:
 
 
 _STRUCTS = {tag: _struct_for(cls) for tag, cls in TYPES.items()}
-_FIELDS = {tag: tuple(f.name for f in fields(cls)) for tag, cls in TYPES.items()}
+_FIELDS = {tag: operator.attrgetter(*(f.name for f in fields(cls)))
+           for tag, cls in TYPES.items() if cls is not DepthFrame}  # each has 2+ fields
 _SHAPE = struct.Struct("<HH")
 
 
@@ -238,15 +240,22 @@ def max_bytes(cls: type, pixels: int) -> int:
     return size + _SHAPE.size + 2 * pixels if cls is DepthFrame else size
 
 
-def encode(msg: Message) -> bytes:
-    """Bytes of `msg`: tag, fixed fields, then the depth array for a DepthFrame."""
+def encoded_parts(msg: Message) -> tuple[bytes] | tuple[bytes, np.ndarray]:
+    """`encode(msg)` as consecutive buffers, without copying a DepthFrame's array: the
+    header, then the array (little-endian uint16, C order) that the caller must not modify."""
     packer = _STRUCTS[msg.TAG]
     if isinstance(msg, DepthFrame):
         depth = np.ascontiguousarray(msg.depth_mm, dtype="<u2")
         if depth.ndim != 2:
             raise ValueError(f"depth_mm must be 2-D, got shape {depth.shape}")
-        return b"".join((packer.pack(msg.TAG, msg.t), _SHAPE.pack(*depth.shape), depth))
-    return packer.pack(msg.TAG, *(getattr(msg, name) for name in _FIELDS[msg.TAG]))
+        return packer.pack(msg.TAG, msg.t) + _SHAPE.pack(*depth.shape), depth
+    return (packer.pack(msg.TAG, *_FIELDS[msg.TAG](msg)),)
+
+
+def encode(msg: Message) -> bytes:
+    """Bytes of `msg`: tag, fixed fields, then the depth array for a DepthFrame."""
+    parts = encoded_parts(msg)
+    return parts[0] if len(parts) == 1 else b"".join(parts)
 
 
 def decode(data: bytes | bytearray | memoryview) -> Message:

@@ -79,7 +79,10 @@ class Delivery:
 
 @dataclass(frozen=True)
 class Emit:
-    """A message a node sends on one of its output ports at its step time."""
+    """A message a node sends on one of its output ports at its step time. Neither the
+    message nor its arrays may change after the step returns: the in-process bus hands the
+    same object to every receiver and to the recorder, which hashes a depth frame's array
+    without copying it."""
 
     port: str
     msg: Message

@@ -101,11 +101,12 @@ def test_content_hash_by_its_definition_also_when_read_midway():
         return hashlib.sha256("".join(lines).encode()).hexdigest()
 
     h = ContentHash()
-    for e in emits[:3]:
-        h.add_emit(*e)
+    for *head, payload in emits[:3]:
+        h.add_emit(*head, (payload,))
     assert h.add_fate(fates[0]) == _reference_text(fates[0])
     assert h.hexdigest() == expected(3, 1)
-    h.add_emit(*emits[3])  # a new worker after the read
+    *head, payload = emits[3]  # a new worker after the read, the payload in two parts
+    h.add_emit(*head, (payload[:5], np.frombuffer(payload[5:], np.uint8)))
     h.add_fate(fates[1])
     assert h.hexdigest() == expected(4, 2)
     h.close()
@@ -157,3 +158,12 @@ def test_mcap_indexes_statistics_and_crcs(tmp_path, monkeypatch):
                 assert ci.message_start_time <= log_time <= ci.message_end_time
                 entries += 1
     assert entries == len(messages)
+
+
+def test_encoded_parts_are_the_encoding_and_leave_a_frame_uncopied():
+    frame = m.DepthFrame(0.5, np.arange(12, dtype=np.uint16).reshape(3, 4))
+    head, depth = m.encoded_parts(frame)
+    assert head + depth.tobytes() == m.encode(frame)
+    assert np.shares_memory(depth, frame.depth_mm)
+    pose = m.Pose(0.1, 1.0, 2.0, 0.3)
+    assert m.encoded_parts(pose) == (m.encode(pose),)

@@ -4,9 +4,10 @@ Content: every emit as (t_ns, node, port, seq, sha256 of its encoded payload) an
 decision as its FateRecord.to_dict() (the ideal edges' too, though run.mcap leaves those
 out). Both lists are sorted canonically before hashing, so the order in which a bus delivers
 them to the recorder (which differs between buses) does not matter. Wall-clock data never
-enters the hash. Large payloads (depth frames) are queued to a worker thread that digests
-them (hashlib releases the GIL), so the caller goes on meanwhile; `hexdigest()` waits for
-them.
+enters the hash. A payload comes as consecutive buffers (messages.encoded_parts: a depth
+frame's array is not copied into one bytes object); large ones (depth frames) are queued to
+a worker thread that digests them (hashlib releases the GIL), so the caller goes on
+meanwhile; `hexdigest()` waits for them.
 """
 
 import functools
@@ -44,8 +45,12 @@ def fate_text(record: FateRecord) -> str:
             f'"t_deliver":{t_deliver},"t_send":{record.t_send!r}}}')
 
 
-def _digest(payload: bytes) -> str:
-    return hashlib.sha256(payload).hexdigest()
+def _digest(parts: tuple) -> str:
+    """sha256 hex of the concatenation of `parts`."""
+    h = hashlib.sha256(parts[0])
+    for part in parts[1:]:
+        h.update(part)
+    return h.hexdigest()
 
 
 class ContentHash:
@@ -57,17 +62,19 @@ class ContentHash:
         self._fates: list[tuple[str, int, str]] = []
         self._waiting: list[tuple[int, str, str, int]] = []  # big emits, in queue order
         self._digests: list[str] = []  # the worker's digests of them, in the same order
-        self._queue: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
+        self._queue: queue.SimpleQueue[tuple | None] = queue.SimpleQueue()
         self._worker: threading.Thread | None = None
 
-    def add_emit(self, t_ns: int, node: str, port: str, seq: int, payload: bytes) -> None:
-        if len(payload) < BIG_PAYLOAD:
-            self._emits.append((t_ns, node, port, seq, _digest(payload)))
+    def add_emit(self, t_ns: int, node: str, port: str, seq: int, parts: tuple) -> None:
+        """Add an emit whose encoded payload is the concatenation of the buffers `parts`
+        (bytes, or a C-contiguous array that nobody modifies any more)."""
+        if len(parts) == 1 and len(parts[0]) < BIG_PAYLOAD:
+            self._emits.append((t_ns, node, port, seq, _digest(parts)))
             return
         if self._worker is None:
             self._worker = threading.Thread(target=self._work, name="content-hash", daemon=True)
             self._worker.start()
-        self._queue.put(bytes(payload))  # bytes: never copied
+        self._queue.put(parts)
         self._waiting.append((t_ns, node, port, seq))
 
     def add_fate(self, record: FateRecord) -> str:

@@ -36,7 +36,7 @@ from channel.records import FateRecord
 from cpsnav.atomic import write_json_atomic
 from cpsnav.config import ScenarioConfig
 from cpsnav.faults import events
-from cpsnav.messages import DepthFrame, Message, Pose, Reference, encode
+from cpsnav.messages import DepthFrame, Message, Pose, Reference, encoded_parts
 from cpsnav.nodes import resolve_graph
 from cpsnav.record import live, mcap_out
 from cpsnav.record.hashing import ContentHash
@@ -143,10 +143,10 @@ class Recorder:
 
     def on_emit(self, node: str, port: str, t_ns: int, seq: int, msg: Message,
                 payload: bytes | None) -> None:
-        data = encode(msg) if payload is None else payload
+        parts = encoded_parts(msg) if payload is None else (payload,)
         with self._lock:
             self._check_open()
-            self._hash.add_emit(t_ns, node, port, seq, data)
+            self._hash.add_emit(t_ns, node, port, seq, parts)
             self._summary.add_emit(t_ns, msg)
             if self._out is not None:
                 self._record(node, port, t_ns, seq, msg)
