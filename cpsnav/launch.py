@@ -154,25 +154,17 @@ def run(config: ScenarioConfig, out_dir: Path | None, status: bool = True,
         if out_dir is not None:
             raise ConfigError(f"{out_dir}: recording.mode none writes nothing; give no "
                               f"output folder")
-        with tempfile.TemporaryDirectory(prefix="cpsnav-run-") as scratch:
-            previous = signals.install()
-            try:
-                return _record(config, graph, factory, Path(scratch), run_id, status, probe,
-                               None, routed)
-            finally:
-                signals.restore(previous)
+        with tempfile.TemporaryDirectory(prefix="cpsnav-run-") as scratch, signals.handled():
+            return _record(config, graph, factory, Path(scratch), run_id, status, probe, None,
+                           routed)
     if out_dir is None:
         raise ConfigError(f"recording.mode {config.recording.mode} needs an output folder")
     out_dir = Path(out_dir)
     rundir.check_free(out_dir, overwrite)
-    with rundir.Staging(out_dir, run_id) as stage:
-        previous = signals.install()
-        try:
-            summary = _record(config, graph, factory, stage.path, run_id, status, probe,
-                              live_port, routed)
-            stage.commit(overwrite)  # signals still held: the run is moved in whole
-        finally:
-            signals.restore(previous)
+    with rundir.Staging(out_dir, run_id) as stage, signals.handled():
+        summary = _record(config, graph, factory, stage.path, run_id, status, probe,
+                          live_port, routed)
+        stage.commit(overwrite)  # signals still held: the run is moved in whole
     return summary
 
 

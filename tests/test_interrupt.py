@@ -74,7 +74,7 @@ def _interrupt(proc: subprocess.Popen, sig: signal.Signals, after_s: float,
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_interrupt_stops_in_sim_time(tmp_path: Path, sig: signal.Signals) -> None:
-    took = _interrupt(_run(tmp_path / "cut", 120), sig, 4.0)
+    took = _interrupt(_run(tmp_path / "cut", 120), sig, 1.0, once_running=True)
     assert took < 2.0, f"exit took {took:.2f} s"
     summary = json.loads((tmp_path / "cut" / "summary.json").read_text())
     assert summary["status"] == "aborted"

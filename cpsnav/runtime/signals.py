@@ -3,6 +3,8 @@ shutdown and the final write they are held (ignored), then the previous handlers
 
 import signal
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 from cpsnav.errors import Interrupted
 
@@ -13,12 +15,19 @@ def _raise_interrupted(signum, _frame) -> None:
     raise Interrupted(f"interrupted ({signal.Signals(signum).name})")
 
 
-def install() -> dict | None:
-    """SIGINT and SIGTERM raise Interrupted from now on; the previous handlers (None off the
-    main thread, where signals cannot be handled)."""
+@contextmanager
+def handled() -> Iterator[None]:
+    """SIGINT and SIGTERM raise Interrupted inside the block (on the main thread: signals
+    cannot be handled off it); the previous handlers come back after it."""
     if threading.current_thread() is not threading.main_thread():
-        return None
-    return {sig: signal.signal(sig, _raise_interrupted) for sig in _SIGNALS}
+        yield
+        return
+    previous = {sig: signal.signal(sig, _raise_interrupted) for sig in _SIGNALS}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def hold() -> None:
@@ -26,10 +35,3 @@ def hold() -> None:
     if threading.current_thread() is threading.main_thread():
         for sig in _SIGNALS:
             signal.signal(sig, signal.SIG_IGN)
-
-
-def restore(previous: dict | None) -> None:
-    if previous is None:
-        return
-    for sig, handler in previous.items():
-        signal.signal(sig, handler)
