@@ -66,12 +66,14 @@ def log(line: str) -> None:
     print(f"[docker/build] {line}", file=sys.stderr, flush=True)
 
 
-def docker(*args: str, timeout: float | None = None,
-           check: bool = True) -> subprocess.CompletedProcess[str]:
-    """`docker ARGS`, output captured; BuildError with its output when it fails and `check`."""
+def docker(*args: str, timeout: float | None = None, check: bool = True,
+           env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    """`docker ARGS` (with `env` added to the environment), output captured; BuildError with
+    its output when it fails and `check`."""
     try:
         done = subprocess.run(["docker", *args], text=True, timeout=timeout,
-                              capture_output=True, check=False)
+                              capture_output=True, check=False,
+                              env=None if env is None else {**os.environ, **env})
     except FileNotFoundError as e:
         raise BuildError("no `docker` command: install Debian's docker.io "
                          "(apt-get install docker.io)") from e
@@ -79,7 +81,7 @@ def docker(*args: str, timeout: float | None = None,
         raise BuildError(f"docker {' '.join(args)}: no answer within {timeout} s") from e
     if check and done.returncode != 0:
         out = ((done.stdout or "") + (done.stderr or "")).strip()
-        raise BuildError(f"docker {' '.join(args)} exited {done.returncode}: {out[-2000:]}")
+        raise BuildError(f"docker {' '.join(args)} exited {done.returncode}: {out[-3000:]}")
     return done
 
 
@@ -321,12 +323,8 @@ def build_image(image: str = DEFAULT_IMAGE, base: str | None = None,
 def _docker_build(*args: str) -> None:
     """`docker build -f docker/Dockerfile ARGS` with the legacy builder (Debian's docker.io
     has no buildx)."""
-    done = subprocess.run(["docker", "build", "-f", str(ROOT / "docker" / "Dockerfile"), *args],
-                          capture_output=True, text=True, check=False,
-                          env={**os.environ, "DOCKER_BUILDKIT": "0"})
-    if done.returncode != 0:
-        raise BuildError(f"docker build exited {done.returncode}:\n"
-                         f"{(done.stdout + done.stderr)[-3000:]}")
+    docker("build", "-f", str(ROOT / "docker" / "Dockerfile"), *args,
+           env={"DOCKER_BUILDKIT": "0"})
 
 
 def image_versions(image: str) -> dict[str, str]:
