@@ -17,8 +17,6 @@ from pathlib import Path
 import yaml
 from targets import target
 
-from cpsnav.sweep.run import run_sweep
-
 ROOT = Path(__file__).resolve().parents[1]
 SWEEP = {
     "scenario": str(ROOT / "configs" / "paper" / "fig20_burst_loss.yaml"),
@@ -31,6 +29,10 @@ EFFICIENCY_TARGET, OVERHEAD_TARGET = 0.85, 0.10
 
 def one_sweep(tmp: Path, workers: int, name: str) -> tuple[float, float]:
     """(runs per minute, overhead) of the sweep with `workers` workers in a fresh folder."""
+    # imported here: a spawned pool process imports this file again (as multiprocessing's
+    # __mp_main__), and the `cpsnav` command's own script imports nearly nothing
+    from cpsnav.sweep.run import run_sweep
+
     path = tmp / "sweep.yaml"
     path.write_text(yaml.safe_dump(SWEEP))
     out = tmp / name

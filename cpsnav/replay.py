@@ -22,9 +22,9 @@ from cpsnav.record.divergence import RunDiff, compare_runs
 from cpsnav.record.read import read_run
 from cpsnav.record.recorder import MCAP_NAME, RUN_METADATA, SUMMARY_NAME
 from cpsnav.record.run_summary import Summary
+from cpsnav.rundir import CONFIG_NAME
 from cpsnav.versions import versions
 
-CONFIG_NAME = "config.json"
 VERIFY_DIR = "verify"
 _NOT_VERSIONS = ("config", "seed")  # the other keys of the run metadata record
 NO_VERSIONS = "no versions recorded: cannot tell whether this environment differs"

@@ -17,7 +17,8 @@ from pathlib import Path
 
 from cpsnav.errors import ConfigError
 
-RUN_FILES = ("config.json", "run.mcap", "summary.json")
+CONFIG_NAME, MCAP_NAME, SUMMARY_NAME = "config.json", "run.mcap", "summary.json"
+RUN_FILES = (CONFIG_NAME, MCAP_NAME, SUMMARY_NAME)
 PARTIAL = ".partial-"
 REPLACED = ".replaced-"
 

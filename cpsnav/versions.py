@@ -2,6 +2,7 @@
 it (cpsnav, numpy, pymunk, opencv). Recorded in run.mcap and summary.json; `cpsnav verify`
 warns when the current environment differs."""
 
+import functools
 import platform
 from importlib import metadata
 
@@ -10,10 +11,13 @@ HASHED = ("cpsnav", "numpy", "pymunk", "opencv-python-headless")
 
 def versions(distributions: tuple[str, ...] = HASHED) -> dict[str, str]:
     """{"python": ..., distribution: version or "not installed"}."""
-    out = {"python": platform.python_version()}
-    for dist in distributions:
-        try:
-            out[dist] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            out[dist] = "not installed"
-    return out
+    return {"python": platform.python_version(), **{d: version(d) for d in distributions}}
+
+
+@functools.cache  # read once per process (~0.3 ms each): a sweep asks per run
+def version(distribution: str) -> str:
+    """The installed version of `distribution`, or "not installed"."""
+    try:
+        return metadata.version(distribution)
+    except metadata.PackageNotFoundError:
+        return "not installed"

@@ -17,7 +17,6 @@ import functools
 import json
 import math
 from dataclasses import fields
-from importlib import metadata
 from typing import Any, BinaryIO
 
 import numpy as np
@@ -27,6 +26,7 @@ from channel.records import FateRecord
 from cpsnav.config import Box, Cylinder, Wall, WorldConfig
 from cpsnav.messages import TYPES, Pose, Reference
 from cpsnav.record.mcap_writer import ChunkedWriter
+from cpsnav.versions import version
 
 WORLD_FRAME = "world"
 CAMERA_FRAME = "kinect"
@@ -225,7 +225,7 @@ class McapOut:
 
     def __init__(self, stream: BinaryIO):
         self._stream = stream
-        self._writer = ChunkedWriter(stream, library=f"cpsnav/{metadata.version('cpsnav')}")
+        self._writer = ChunkedWriter(stream, library=f"cpsnav/{version('cpsnav')}")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
 

@@ -41,10 +41,9 @@ from cpsnav.nodes import resolve_graph
 from cpsnav.record import live, mcap_out
 from cpsnav.record.hashing import ContentHash
 from cpsnav.record.summary import SummaryBuilder, check_timing
+from cpsnav.rundir import MCAP_NAME, SUMMARY_NAME
 from cpsnav.versions import HASHED, versions
 
-MCAP_NAME = "run.mcap"
-SUMMARY_NAME = "summary.json"
 RUN_METADATA = "cpsnav.run"
 META_METADATA = "cpsnav.meta"
 SCENE_TOPIC = "/scene"

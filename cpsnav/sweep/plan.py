@@ -13,7 +13,6 @@ import hashlib
 import itertools
 import json
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +23,7 @@ from cpsnav.nodes import resolve_graph
 from cpsnav.overrides import load_config, parse_assignment
 from cpsnav.record.summary_paths import check_path, template
 from cpsnav.sweep.spec import SweepConfig, axis_values, load_sweep
+from cpsnav.versions import version
 
 BASE_METRICS = ("collided", "min_clearance_m", "monitor.loss_hold_count",
                 *(f"monitor.failed.{c}" for c in CHECKS),
@@ -95,7 +95,7 @@ def run_key(config: ScenarioConfig) -> str:
     data["run"].pop("transport")
     data["recording"].pop("mode")
     data.pop("deployment")
-    text = json.dumps({"config": data, "cpsnav": metadata.version("cpsnav")}, sort_keys=True)
+    text = json.dumps({"config": data, "cpsnav": version("cpsnav")}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 

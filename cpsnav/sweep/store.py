@@ -18,13 +18,12 @@ from pathlib import Path
 from typing import Any
 
 from cpsnav.atomic import write_bytes_atomic, write_json_atomic
-from cpsnav.record.recorder import SUMMARY_NAME
 from cpsnav.record.summary_paths import value_at
+from cpsnav.rundir import CONFIG_NAME, SUMMARY_NAME
 from cpsnav.sweep.plan import Plan, Run
+from cpsnav.sweep.worker import OUTCOME_NAME
 
 RESULTS_NAME = "results.csv"
-CONFIG_NAME = "config.json"
-OUTCOME_NAME = "outcome.json"
 
 
 def _cell_text(value: Any) -> str:
