@@ -6,16 +6,19 @@ when a new frame arrived since the previous step; nothing when none did (a lost 
 controller keeps the desired it has). Parameters: scenario.guidance, scenario.sensor (the
 camera the frames come from), scenario.robot.width. With scenario.guidance.script (Section
 VII's cases) it ignores the frames and emits the scripted (v_d, w_d) at t at every step
-(x_c = 0).
+(x_c = 0). The Guidance (and its camera) is this thread's for the sections it depends on
+(cpsnav.nodes.shared): it keeps no state between frames.
 """
 
 import numpy as np
 
+from cpsnav.config import GuidanceConfig, SensorConfig
 from cpsnav.control.paths import script_path
 from cpsnav.guidance import Guidance
 from cpsnav.messages import DepthFrame, Desired
 from cpsnav.node import Delivery, Emit, seconds
 from cpsnav.nodes.base import NodeContext, PureNode
+from cpsnav.nodes.shared import shared
 from cpsnav.sensing import DepthCamera
 
 
@@ -27,9 +30,8 @@ class GuidanceNode(PureNode):
     def __init__(self, ctx: NodeContext):
         super().__init__(ctx)
         config = ctx.scenario
-        camera = DepthCamera(config.sensor)
-        self.guidance = Guidance(config.guidance, camera, robot_width=config.robot.width)
-        self._shape = camera.shape
+        self.guidance = shared(_guidance, config.guidance, config.sensor, config.robot.width)
+        self._shape = self.guidance.camera.shape
         self.frame: DepthFrame | None = None
         script = config.guidance.script
         self.script = None if script is None else script_path(script)
@@ -52,3 +54,8 @@ class GuidanceNode(PureNode):
         out = self.guidance.step_mm(frame.depth_mm)
         desired = Desired(seconds(t_ns), out.v_d, out.w_d, out.x_c, out.facing_obstacle)
         return [Emit("desired", desired)]
+
+
+def _guidance(config: GuidanceConfig, sensor: SensorConfig, robot_width: float) -> Guidance:
+    """The guidance for this camera mount and robot (this thread's, cpsnav.nodes.shared)."""
+    return Guidance(config, shared(DepthCamera, sensor), robot_width=robot_width)

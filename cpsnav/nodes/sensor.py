@@ -6,6 +6,7 @@ millimetres, 0 = invalid) at every step, rendered at the latest pose.
 Parameters: scenario.sensor (intrinsics, mount, range, noise, rate_hz),
 scenario.world.obstacles.
 Randomness: a NoiseBank drawn from the step generator on the first step, then its windows.
+The camera is this thread's for the mount (cpsnav.nodes.shared), dropped if a render raises.
 """
 
 import numpy as np
@@ -13,6 +14,7 @@ import numpy as np
 from cpsnav.messages import DepthFrame, Pose
 from cpsnav.node import Delivery, Emit, seconds
 from cpsnav.nodes.base import NodeContext, PureNode
+from cpsnav.nodes.shared import discard, shared
 from cpsnav.sensing import DepthCamera, NoiseBank
 
 
@@ -25,7 +27,7 @@ class SensorNode(PureNode):
     def __init__(self, ctx: NodeContext):
         super().__init__(ctx)
         config = ctx.scenario
-        self.camera = DepthCamera(config.sensor)
+        self.camera = shared(DepthCamera, config.sensor)
         self.obstacles = list(config.world.obstacles)
         start = config.robot.start
         self.pose: Pose | None = None
@@ -41,5 +43,9 @@ class SensorNode(PureNode):
             h, w = self.camera.shape
             self._noise = NoiseBank(rng, frame_size=h * w)
         at = self._start if self.pose is None else (self.pose.x, self.pose.y, self.pose.theta)
-        depth_mm = self.camera.render_mm(at, self.obstacles, self._noise)
+        try:
+            depth_mm = self.camera.render_mm(at, self.obstacles, self._noise)
+        except BaseException:  # e.g. Ctrl-C mid-render: its scratch buffer may be dirty
+            discard(self.camera)
+            raise
         return [Emit("frame", DepthFrame(seconds(t_ns), depth_mm))]
