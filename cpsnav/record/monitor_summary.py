@@ -23,6 +23,8 @@ from cpsnav.loss_holds import CHECKS
 
 _HOLD_FIELDS = ("t_cmd_s", "start_s", "length_s", "v_held", "w_held")
 _TAIL_FIELDS = ("peak_abs_s1", "peak_abs_s2", "z1_start", "z1_end", "recovery_s")
+_FAIL_KEYS = tuple(f"fail_{c}" for c in CHECKS)  # a sample's fields per check
+_MARGIN_KEYS = tuple(f"margin_{c}" for c in CHECKS)
 
 
 def _fields(obj: Any) -> Mapping[str, Any]:
@@ -86,8 +88,9 @@ def monitor_summary(config: MonitorConfig, holds: Iterable[Any],
         },
         "diagnostics": {
             "normal_gap_samples": len(normal),
-            "failed_samples": {c: sum(bool(s[f"fail_{c}"]) for s in normal) for c in CHECKS},
-            "worst_margin": {c: _smallest(_value(s[f"margin_{c}"]) for s in normal)
-                             for c in CHECKS},
+            "failed_samples": {c: sum(bool(s[k]) for s in normal)
+                               for c, k in zip(CHECKS, _FAIL_KEYS, strict=True)},
+            "worst_margin": {c: _smallest(_value(s[k]) for s in normal)
+                             for c, k in zip(CHECKS, _MARGIN_KEYS, strict=True)},
         },
     }

@@ -26,6 +26,7 @@ import bisect
 import itertools
 import math
 from dataclasses import dataclass, field
+from operator import attrgetter
 from typing import Any
 
 from channel.records import RATE_STATE, FateRecord, LinkCounters
@@ -127,9 +128,14 @@ class SummaryBuilder:
         }
 
     def links(self) -> dict[str, dict[str, Any]]:
+        by_link: dict[str, list[FateRecord]] = {}
+        for r in self.fates:
+            by_link.setdefault(r.link, []).append(r)
         counters: dict[str, LinkCounters] = {}
-        for r in sorted(self.fates, key=lambda r: (r.link, r.seq)):
-            counters.setdefault(r.link, LinkCounters()).add(r)
+        for link, records in by_link.items():
+            c = counters[link] = LinkCounters()
+            for r in sorted(records, key=attrgetter("seq")):  # a link's fates in seq order
+                c.add(r)
         return {name: {k: c.to_dict()[k] for k in LINK_FIELDS}
                 for name, c in sorted(counters.items())}
 
