@@ -18,6 +18,7 @@ from pathlib import Path
 from cpsnav.errors import ConfigError
 
 CONFIG_NAME, MCAP_NAME, SUMMARY_NAME = "config.json", "run.mcap", "summary.json"
+OUTCOME_NAME = "outcome.json"  # a sweep's run: how its task ended (cpsnav.sweep.worker)
 RUN_FILES = (CONFIG_NAME, MCAP_NAME, SUMMARY_NAME)
 PARTIAL = ".partial-"
 REPLACED = ".replaced-"

@@ -19,9 +19,8 @@ from typing import Any
 
 from cpsnav.atomic import write_bytes_atomic, write_json_atomic
 from cpsnav.record.summary_paths import value_at
-from cpsnav.rundir import CONFIG_NAME, SUMMARY_NAME
+from cpsnav.rundir import CONFIG_NAME, OUTCOME_NAME, SUMMARY_NAME
 from cpsnav.sweep.plan import Plan, Run
-from cpsnav.sweep.worker import OUTCOME_NAME
 
 RESULTS_NAME = "results.csv"
 

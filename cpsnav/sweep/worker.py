@@ -29,9 +29,8 @@ import time
 from pathlib import Path
 
 from cpsnav.atomic import write_json_atomic
-from cpsnav.rundir import MCAP_NAME  # light imports only: a pool process starts with them
+from cpsnav.rundir import MCAP_NAME, OUTCOME_NAME  # light: a pool process starts with them
 
-OUTCOME_NAME = "outcome.json"
 ATTEMPTS = 2  # a failed run is retried once
 # one thread per run: a worker is one core (numpy's BLAS would take every core for eigvalsh)
 ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
