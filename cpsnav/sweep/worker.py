@@ -29,8 +29,7 @@ import time
 from pathlib import Path
 
 from cpsnav.atomic import write_json_atomic
-from cpsnav.record.recorder import MCAP_NAME
-from cpsnav.sweep.store import OUTCOME_NAME
+from cpsnav.rundir import MCAP_NAME, OUTCOME_NAME  # light: a pool process starts with them
 
 ATTEMPTS = 2  # a failed run is retried once
 # one thread per run: a worker is one core (numpy's BLAS would take every core for eigvalsh)
