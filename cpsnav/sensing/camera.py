@@ -15,7 +15,8 @@ Geometry: obstacles are vertical prisms on a flat floor. Per pixel the ray with 
 is precomputed in the robot frame, with its azimuth bin (a fine grid, `azimuth_bins` over
 the field of view), its horizontal norm |r_xy| (depth = s / |r_xy| for a hit at horizontal
 distance s) and the exact floor depth. A frame casts the footprints in 2D for the bins they
-span (s_in, s_out per bin) and decides per obstacle how it is drawn:
+span (s_in, s_out per bin; raycast.py) and decides per obstacle how it is drawn (layout.py;
+both compiled, one call per frame for all obstacles):
 - the obstacles tall enough to cover their bins' whole columns: their s per bin (the minimum
   where they overlap), taken over the image rows they can reach;
 - any other (short, or seen from below the top): exactly, inside the image rectangle it can
@@ -31,7 +32,8 @@ source's largest normal can lift it): the pass skips them.
 The azimuth grid is the only approximation: a pixel takes its bin centre's hit distance (with
 4096 bins over about 102 degrees: vertical edges within half a bin, 0.012 degrees; a face's
 depth within tan(azimuth) * step / 2 relative, at most about 2.7e-4 at the image corners).
-A camera reuses a scratch buffer: one instance must not render from two threads at once.
+A camera reuses scratch buffers (the cast's, the per-bin s): one instance must not render
+from two threads at once.
 """
 
 import importlib
@@ -44,7 +46,7 @@ import numpy as np
 from cpsnav.config import Box, Cylinder, SensorConfig, Wall
 from cpsnav.errors import ConfigError
 from cpsnav.sensing.noise import NoiseBank, axial_sigma, standard_normals, standard_normals_bound
-from cpsnav.sensing.raycast import AzimuthGrid, FootprintSet, Hits
+from cpsnav.sensing.raycast import AzimuthGrid, FootprintSet
 
 Obstacle = Box | Cylinder | Wall
 MM_PER_M = 1000.0
@@ -99,11 +101,13 @@ class DepthCamera:
         self._lo = np.nextafter(np.float32(config.min_range), np.float32(0))  # keep min_range
         self._hi = np.float32(config.max_range)
         self._column_s = np.full(azimuth_bins, np.inf, dtype=np.float32)
-        self._cache: tuple[tuple[Obstacle, ...], FootprintSet] = ((), FootprintSet([]))
         self._dead: dict[float, int] = {}  # per noise bound
-        # kernel.py brings numba (about 70 MiB and 0.1 s per process): imported by the first
-        # camera, so that the processes without one (controller, plant, ...) never load it.
+        # The compiled modules bring numba (about 70 MiB and 0.1 s per process): imported by
+        # the first camera (raycast_kernel.py by its first FootprintSet), so that the
+        # processes without one (controller, plant, ...) never load it.
         self._kernel = importlib.import_module("cpsnav.sensing.kernel")
+        self._layout = importlib.import_module("cpsnav.sensing.layout")
+        self._cache: tuple[tuple[Obstacle, ...], FootprintSet] = ((), FootprintSet([], self._grid))
         self._ground = self.render((0.0, 0.0, 0.0), [])
 
     @property
@@ -151,18 +155,13 @@ class DepthCamera:
     ) -> np.ndarray:
         """`render` into `out` (float32: metres, uint16: millimetres); returns it."""
         pose = (float(pose[0]), float(pose[1]), float(pose[2]))
-        hits = self._footprints(obstacles).cast(pose, self._grid)
-        full, exact = [], []
-        for h in hits:
-            if self._covers_columns(h):
-                full.append(h)
-            elif (block := self._exact_block(h)) is not None:
-                exact.append((h, block))
+        hits = self._footprints(obstacles).cast(pose)
         col = self._column_s  # inf outside the column-covering obstacles' bins
-        for h in full:
-            seg = col[h.first : h.first + len(h.s_in)]
-            np.minimum(seg, h.s_in, out=seg)
-        v_full = self._last_row_reaching(min(h.s_near for h in full)) if full else 0
+        v_full, blocks, rise = self._layout.layout(
+            hits.first, hits.count, hits.offset, hits.height, hits.s_near, hits.s_far,
+            hits.s_in, self.config.mount_height, self._tan_el_max, self._row_min_tan,
+            self._row_max_floor_s, self._bin_rtl, self._column_tan_el, self._column_floor_s,
+            col)
         normals, bound = NO_NORMALS, 0.0  # bound: the largest |normal| the source can give
         if rng is not None and self.config.noise:
             n = out.size
@@ -174,9 +173,8 @@ class DepthCamera:
         kernel = self._kernel
         frame = kernel.render_metres if out.dtype == np.float32 else kernel.render_millimetres
         frame(out, self._dead_row(bound), self._floor_capped, self._inv_hnorm, self._bin, col,
-              v_full, *self._exact_table(exact), self._inv_rz, self._rows_up, normals,
-              self._lo, self._hi)
-        col.fill(np.inf)
+              v_full, blocks, rise, hits.s_in, hits.s_out, self._inv_rz, self._rows_up,
+              normals, self._lo, self._hi)
         return out
 
     # --- composition --------------------------------------------------------------------
@@ -188,23 +186,9 @@ class DepthCamera:
             a is b for a, b in zip(key, obstacles, strict=True)
         )
         if not same:
-            key, prepared = tuple(obstacles), FootprintSet(list(obstacles))
+            key, prepared = tuple(obstacles), FootprintSet(list(obstacles), self._grid)
             self._cache = (key, prepared)
         return prepared
-
-    def _covers_columns(self, hits: Hits) -> bool:
-        """True if every pixel of the obstacle's bins meets its near face below the top."""
-        s = hits.s_near if self._tan_el_max <= 0 else hits.s_far  # the worst case of s_in
-        return hits.height - self.config.mount_height >= self._tan_el_max * s
-
-    def _columns(self, b0: int, b1: int, v0: int, v1: int) -> tuple[int, int]:
-        """Columns [u0, u1) holding every pixel of rows [v0, v1) whose bin is in [b0, b1)."""
-        w = self.config.width
-        ends = [(self._bin_rtl[r].searchsorted(b0), self._bin_rtl[r].searchsorted(b1))
-                for r in (v0, v1 - 1)]
-        u0 = max(w - max(j1 for _, j1 in ends) - 1, 0)
-        u1 = min(w - min(j0 for j0, _ in ends) + 1, w)
-        return u0, u1
 
     def _dead_row(self, bound: float) -> int:
         """Rows [result, height) show 0 whatever surface they see, for noise up to `bound`
@@ -216,64 +200,7 @@ class DepthCamera:
             self._dead[bound] = int(np.searchsorted(-reach, -(float(self._lo) - 1e-4)))
         return self._dead[bound]
 
-    def _last_row_reaching(self, s: float) -> int:
-        """Rows [0, result) have a pixel whose floor lies beyond horizontal distance s."""
-        return int(self._row_max_floor_s.searchsorted(-s, side="right"))
 
-    def _exact_block(self, hits: Hits) -> tuple[slice, slice] | None:
-        """The image rectangle an obstacle drawn exactly can occupy (None: nowhere)."""
-        rise = hits.height - self.config.mount_height  # top edge relative to the camera
-        s_near, s_far = hits.s_near, hits.s_far
-        # Rows: from the steepest ray that can still pass above the base and meet the top ...
-        tan_hi = rise / s_far if rise < 0 else rise / max(s_near, 1e-9)
-        v0 = int(self._row_min_tan.searchsorted(-tan_hi, side="left"))
-        # ... to the last row whose floor reaches beyond the obstacle's nearest point ...
-        v1 = self._last_row_reaching(s_near)
-        if v0 >= v1:
-            return None
-        u0, u1 = self._columns(hits.first, hits.first + len(hits.s_in), v0, v1)
-        if u0 >= u1:
-            return None
-        # ... in the obstacle's columns, whose farthest floor is at the outer one (the margin
-        # covers float32 rounding: a pixel left out shows the floor either way).
-        reach = -s_near * (1 - 1e-6)
-        v1 = int(max(self._column_floor_s[u].searchsorted(reach) for u in (u0, u1 - 1)))
-        return (slice(v0, v1), slice(u0, u1)) if v0 < v1 else None
-
-    def _exact_table(self, exact: list[tuple[Hits, tuple[slice, slice]]]
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The obstacles drawn exactly, as kernel.py takes them: (blocks, rise, s_in, s_out);
-        s_out only where a ray may meet the roof or pass over (else -inf, never read)."""
-        blocks = np.empty((len(exact), 8), np.int64)
-        rise = np.empty(len(exact))
-        s_in, s_out, offset = [], [], 0
-        for k, (hits, (rows, cols)) in enumerate(exact):
-            rise[k] = hits.height - self.config.mount_height  # top edge relative to the camera
-            v_face = self._face_row(hits, rows, cols)
-            b0, b1 = hits.first, hits.first + len(hits.s_in)
-            blocks[k] = (rows.start, v_face, rows.stop, cols.start, cols.stop, b0, b1, offset)
-            s_in.append(hits.s_in)
-            s_out.append(hits.s_out if rows.start < v_face else np.full(b1 - b0, -np.inf))
-            offset += b1 - b0
-        pack = (lambda a: np.concatenate(a).astype(np.float32)) if exact else (
-            lambda a: np.empty(0, np.float32))
-        return blocks, rise, pack(s_in), pack(s_out)
-
-    def _face_row(self, hits: Hits, rows: slice, cols: slice) -> int:
-        """The first row of an exact block from which on every ray meets the near face below
-        its top at any of the obstacle's distances (tan(elevation) <= rise / s_near, with a
-        margin far beyond float32 rounding; steepest where |r_xy| is smallest): the face,
-        nothing else. The rows above it may meet the roof or pass over the obstacle."""
-        rise = hits.height - self.config.mount_height
-        if rise >= 0:
-            steep = 0.0  # any downward ray meets the face below its top
-        elif hits.s_near > 0:
-            steep = rise / hits.s_near * (1 + 1e-4)
-        else:  # camera inside: no such rows
-            steep = -math.inf
-        v_face = max(self._column_tan_el[u].searchsorted(-steep)
-                     for u in (cols.start, cols.stop - 1))
-        return int(min(max(v_face, rows.start), rows.stop))
 def to_millimetres(depth: np.ndarray) -> np.ndarray:
     """A float32 depth image in metres to the sensor's wire format: uint16 millimetres,
     rint(depth * 1000) (float32 product, ties to even), saturated to [0, 65535]; 0 stays 0."""

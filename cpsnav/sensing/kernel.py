@@ -2,13 +2,14 @@
 
 State: none (numba keeps the compiled code on disk, `cache=True`: a process compiles once per
 machine, later ones load it).
-Inputs (camera.py prepares them): per row the capped floor depth and 1 / r_z; per pixel the
-azimuth bin and 1 / |r_xy|; per bin the nearest s of the column-covering obstacles (inf where
-none) and the rows [0, v_full) they can reach; the obstacles drawn exactly, one row of
-`blocks` each (v0, v_face, v1, u0, u1, b0, b1, offset: their image rectangle, the first row
-that meets only the near face, their bins and where their s_in, s_out start in the packed
-arrays) with their top's height above the camera (`rise`); standard normals per pixel (none:
-no noise); the range limits lo < z <= hi; `dead`: rows from it on are 0 whatever they show.
+Inputs (camera.py, layout.py and the cast, raycast.py, prepare them): per row the capped
+floor depth and 1 / r_z; per pixel the azimuth bin and 1 / |r_xy|; per bin the nearest s of
+the column-covering obstacles (inf where none) and the rows [0, v_full) they can reach; the
+obstacles drawn exactly, one row of `blocks` each (v0, v_face, v1, u0, u1, b0, b1, offset:
+their image rectangle, the first row that meets only the near face, their bins and where
+their s_in, s_out start in the cast's packed arrays) with their top's height above the
+camera (`rise`); standard normals per pixel (none: no noise); the range limits
+lo < z <= hi; `dead`: rows from it on are 0 whatever they show.
 Output: the frame in float32 metres or in uint16 millimetres, written into `out`.
 One row at a time in a buffer of one row: the frame is one pass over memory. Float32 IEEE
 operations in a fixed order, no fastmath, one thread: a frame depends neither on the CPU's
