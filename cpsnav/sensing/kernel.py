@@ -32,13 +32,20 @@ ZERO = np.float32(0.0)
 def render_metres(out, dead, floor, inv_hnorm, bins, column_s, v_full, blocks, rise, s_in,
                   s_out, inv_rz, rows_up, normals, lo, hi):
     """The frame in float32 metres into `out` (height x width)."""
+    width = out.shape[1]
     for v in range(dead):
         row = out[v]
         _row(row, v, floor, inv_hnorm, bins, column_s, v_full, blocks, rise, s_in, s_out,
-             inv_rz, rows_up, normals)
-        for u in range(row.size):
-            z = row[u]
-            row[u] = z if lo < z <= hi else ZERO  # outside the range: invalid
+             inv_rz, rows_up)
+        if normals.size > 0:
+            noise = normals[v * width : (v + 1) * width]
+            for u in range(width):
+                z = _noisy(row[u], noise[u])
+                row[u] = z if lo < z <= hi else ZERO  # outside the range: invalid
+        else:
+            for u in range(width):
+                z = row[u]
+                row[u] = z if lo < z <= hi else ZERO
     out[dead:, :] = 0.0
 
 
@@ -47,48 +54,64 @@ def render_millimetres(out, dead, floor, inv_hnorm, bins, column_s, v_full, bloc
                        s_in, s_out, inv_rz, rows_up, normals, lo, hi):
     """The frame in uint16 millimetres into `out`: rint(z * 1000) (float32 product, ties to
     even, as camera.to_millimetres)."""
-    row = np.empty(out.shape[1], np.float32)
+    width = out.shape[1]
+    row = np.empty(width, np.float32)
     for v in range(dead):
         _row(row, v, floor, inv_hnorm, bins, column_s, v_full, blocks, rise, s_in, s_out,
-             inv_rz, rows_up, normals)
-        for u in range(row.size):
-            z = row[u]
-            mm = min(np.rint(z * MM_PER_M), UINT16_MAX) if lo < z <= hi else ZERO
-            out[v, u] = np.uint16(mm)
+             inv_rz, rows_up)
+        mm = out[v]
+        if normals.size > 0:
+            noise = normals[v * width : (v + 1) * width]
+            for u in range(width):
+                mm[u] = _millimetres(_noisy(row[u], noise[u]), lo, hi)
+        else:
+            for u in range(width):
+                mm[u] = _millimetres(row[u], lo, hi)
     out[dead:, :] = 0
+
+
+@njit(cache=True, inline="always")
+def _noisy(z, normal):
+    """z + sigma_z(z) * n (noise.add_axial_noise)."""
+    return z + ((C2 * z + C1) * z + C0) * normal
+
+
+@njit(cache=True, inline="always")
+def _millimetres(z, lo, hi):
+    return np.uint16(min(np.rint(z * MM_PER_M), UINT16_MAX) if lo < z <= hi else ZERO)
 
 
 @njit(cache=True)
 def _row(row, v, floor, inv_hnorm, bins, column_s, v_full, blocks, rise, s_in, s_out, inv_rz,
-         rows_up, normals):
-    """Row v of the frame in metres into `row`, before the range test."""
+         rows_up):
+    """Row v of the frame in metres into `row`, before the noise and the range test. (Rows
+    and spans are taken as slices, so that every index is known not to be negative: numba
+    then leaves out its wraparound select and the loops vectorize.)"""
     row[:] = floor[v]
+    bins_v, inv_hnorm_v = bins[v], inv_hnorm[v]
     if v < v_full:  # the column-covering obstacles: depth = s(bin) / |r_xy|
         for u in range(row.size):
-            row[u] = min(row[u], column_s[bins[v, u]] * inv_hnorm[v, u])
+            row[u] = min(row[u], column_s[bins_v[u]] * inv_hnorm_v[u])
     for k in range(blocks.shape[0]):
         v0, v_face, v1 = blocks[k, 0], blocks[k, 1], blocks[k, 2]
         if v < v0 or v >= v1:
             continue
         u0, u1, b0, b1 = blocks[k, 3], blocks[k, 4], blocks[k, 5], blocks[k, 6]
-        offset = blocks[k, 7]
+        n_bins, offset = b1 - b0, blocks[k, 7]
         z_top = np.float32(rise[k] * inv_rz[v])  # the ray at the top's height
-        for u in range(u0, u1):
-            b = bins[v, u]
-            if b < b0 or b >= b1:
+        span, span_bins, span_inv_hnorm = row[u0:u1], bins_v[u0:u1], inv_hnorm_v[u0:u1]
+        near, far = s_in[offset : offset + n_bins], s_out[offset : offset + n_bins]
+        for i in range(u1 - u0):
+            b = span_bins[i] - b0
+            if b < 0 or b >= n_bins:
                 continue
-            z = s_in[offset + b - b0] * inv_hnorm[v, u]  # the near face
+            z = near[b] * span_inv_hnorm[i]  # the near face
             if v < v_face:  # a ray that may meet the roof or pass over the obstacle
                 if v < rows_up:  # upward: the near face if it reaches it below the top
                     if z > z_top:
                         z = INF
-                elif z_top > s_out[offset + b - b0] * inv_hnorm[v, u]:
+                elif z_top > far[b] * span_inv_hnorm[i]:
                     z = INF  # it comes down beyond the far edge: passes over
                 elif z_top > z:
                     z = z_top  # it comes down onto the roof
-            row[u] = min(row[u], z)
-    if normals.size > 0:  # z + sigma_z(z) * n (noise.add_axial_noise)
-        first = v * row.size
-        for u in range(row.size):
-            z = row[u]
-            row[u] = z + ((C2 * z + C1) * z + C0) * normals[first + u]
+            span[i] = min(span[i], z)
