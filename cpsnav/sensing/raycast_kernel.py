@@ -9,6 +9,8 @@ Robot frame: p_robot = (p - t) @ rot, rot = [[cos, -sin], [sin, cos]] (robot -> 
 Every dot product of two 2-vectors is a0 * b0 + a1 * b1: two products and a sum, each
 rounded (float64 IEEE, no fastmath, so no fused multiply-add): the cast depends neither on
 a BLAS nor on the CPU. Trigonometry from the C library (math.atan2, math.asin), as Python's.
+Division as IEEE (and numpy) define it (error_model="numpy": 1 / 0 is inf, no Python
+ZeroDivisionError check, which would keep the loops over bins from vectorizing).
 """
 
 import math
@@ -20,7 +22,7 @@ TAU = 2 * math.pi
 INSIDE_OFFSET = -1e-12  # a front edge through the camera: its offset, kept negative
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def cast(vertices, normals, offsets, centres, radii, x, y, theta, start, step, directions,
          first, count, offset, s_near, s_far, s_in, s_out):
     """The hits of polygons 0..P-1, then circles P..P+C-1, into the arrays after `directions`."""
@@ -39,7 +41,7 @@ def cast(vertices, normals, offsets, centres, radii, x, y, theta, start, step, d
         used += count[k]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _polygon(vertices, normals, offsets, x, y, c, s, start, step, directions, k, first, count,
              s_near, s_far, s_in, s_out):
     """Polygon k. Ray r d meets edge line i at r = 1 / q_i, q_i = (n_i . d) / c_i: it enters
@@ -75,13 +77,10 @@ def _polygon(vertices, normals, offsets, x, y, c, s, start, step, directions, k,
     if n_front and hi - lo < math.pi:  # seen from outside, not across +-pi
         b0, b1 = _inner_range(lo, hi, start, step, directions.shape[1])
         if b0 < b1:  # every centre ray here hits
-            near = math.inf
-            for j in range(b0, b1):
-                q_in, q_out = _q_range(scaled, n_front, directions[0, j], directions[1, j])
-                s_in[j - b0] = 1.0 / q_in
-                s_out[j - b0] = 1.0 / q_out
-                near = min(near, 1.0 / q_in)
-            _seen(k, b0, b1 - b0, near, farthest, first, count, s_near, s_far)
+            entry = np.empty(b1 - b0)
+            _polygon_spans(scaled, n_front, directions[0, b0:b1], directions[1, b0:b1], entry,
+                           s_out)
+            _seen(k, b0, b1 - b0, _pack(entry, s_in), farthest, first, count, s_near, s_far)
         return
     if n_front:  # across +-pi, behind the robot: skipped if out of view
         for i in range(4):
@@ -105,7 +104,33 @@ def _polygon(vertices, normals, offsets, x, y, c, s, start, step, directions, k,
         _seen(k, 0, directions.shape[1], near, far, first, count, s_near, s_far)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def _polygon_spans(scaled, n_front, cos_j, sin_j, entry, s_out):
+    """s_in (float64, into `entry`) and s_out of bins that all hit, their unit vectors
+    (cos_j, sin_j), 1 to 3 front edges: the coefficients as scalars and no reduction across
+    bins, so that the loop vectorizes."""
+    x0, y0, x1, y1 = scaled[0, 0], scaled[0, 1], scaled[1, 0], scaled[1, 1]
+    x2, y2, x3, y3 = scaled[2, 0], scaled[2, 1], scaled[3, 0], scaled[3, 1]
+    front1, front2 = n_front > 1, n_front > 2  # row 0 is a front edge, row 3 a back edge
+    for j in range(cos_j.size):
+        d0, d1 = cos_j[j], sin_j[j]
+        q0, q1, q2, q3 = x0 * d0 + y0 * d1, x1 * d0 + y1 * d1, x2 * d0 + y2 * d1, x3 * d0 + y3 * d1
+        q_in = min(q0, q1 if front1 else math.inf, q2 if front2 else math.inf)
+        q_out = max(-math.inf if front1 else q1, -math.inf if front2 else q2, q3)
+        entry[j], s_out[j] = 1.0 / q_in, 1.0 / q_out
+
+
+@njit(cache=True, error_model="numpy")
+def _pack(entry, s_in):
+    """s_in in float32 from `entry`; returns its smallest (float64) value."""
+    near = math.inf
+    for j in range(entry.size):
+        s_in[j] = entry[j]
+        near = min(near, entry[j])
+    return near
+
+
+@njit(cache=True, error_model="numpy")
 def _q_range(scaled, n_front, d0, d1):
     """The smallest q of the front edges (inf if none) and the largest of the back edges,
     for the unit vector (d0, d1)."""
@@ -119,7 +144,7 @@ def _q_range(scaled, n_front, d0, d1):
     return q_in, q_out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _circle(dx, dy, radius, c, s, start, step, directions, k, first, count, s_near, s_far,
             s_in, s_out):
     """Circle k, its centre at (dx, dy) from the camera (world axes). Along a unit ray d the
@@ -135,13 +160,14 @@ def _circle(dx, dy, radius, c, s, start, step, directions, k, first, count, s_ne
     if outside and -math.pi < lo and hi < math.pi:
         b0, b1 = _inner_range(lo, hi, start, step, directions.shape[1])
         if b0 < b1:  # every centre ray here hits
-            near = math.inf
-            for j in range(b0, b1):
-                p = cx * directions[0, j] + cy * directions[1, j]
+            entry = np.empty(b1 - b0)
+            cos_j, sin_j = directions[0, b0:b1], directions[1, b0:b1]
+            for j in range(b1 - b0):
+                p = cx * cos_j[j] + cy * sin_j[j]
                 root = math.sqrt(abs(p * p - beyond))
-                s_in[j - b0], s_out[j - b0] = p - root, p + root
-                near = min(near, p - root)
-            _seen(k, b0, b1 - b0, near, dist + radius, first, count, s_near, s_far)
+                entry[j], s_out[j] = p - root, p + root
+            _seen(k, b0, b1 - b0, _pack(entry, s_in), dist + radius, first, count, s_near,
+                  s_far)
         return
     if outside and not _sees(lo, hi, start, step, directions.shape[1]):  # across +-pi
         return
@@ -159,12 +185,12 @@ def _circle(dx, dy, radius, c, s, start, step, directions, k, first, count, s_ne
         _seen(k, 0, directions.shape[1], near, far, first, count, s_near, s_far)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _seen(k, b0, n, near, far, first, count, s_near, s_far):
     first[k], count[k], s_near[k], s_far[k] = b0, n, near, far
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _inner_range(lo, hi, start, step, bins):
     """The half-open bin range whose centres lie in [lo, hi] (finite bounds)."""
     b0 = math.ceil((lo - start) / step)
@@ -172,7 +198,7 @@ def _inner_range(lo, hi, start, step, bins):
     return min(max(b0, 0), bins), min(max(b1, 0), bins)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _bin_range(lo, hi, start, step, bins):
     """The half-open bin range whose centres may lie in [lo, hi] (one bin of slack each
     side); an interval crossing +-pi (marked by an infinite bound) takes every bin."""
@@ -183,7 +209,7 @@ def _bin_range(lo, hi, start, step, bins):
     return min(max(b0, 0), bins), min(max(b1, 0), bins)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _sees(lo, hi, start, step, bins):
     """Whether a bin centre may lie in [lo, hi] (shorter than pi, bounds possibly beyond
     +-pi) or in a full turn of it, one bin of slack each side."""
