@@ -32,9 +32,10 @@ def layout(first, count, offset, height, s_near, s_far, s_in, mount_height, tan_
         b0, b1, top = first[k], first[k] + count[k], height[k] - mount_height
         # Covers its columns if every pixel of its bins meets the near face below the top.
         worst = s_near[k] if tan_el_max <= 0 else s_far[k]  # the worst case of s_in
-        if top >= tan_el_max * worst:
+        if top >= tan_el_max * worst:  # (slices: indices known not negative, it vectorizes)
+            columns, own = column_s[b0:b1], s_in[offset[k] : offset[k] + count[k]]
             for j in range(count[k]):
-                column_s[b0 + j] = min(column_s[b0 + j], s_in[offset[k] + j])
+                columns[j] = min(columns[j], own[j])
             nearest_full = min(nearest_full, s_near[k])
             continue
         block = _exact_block(top, s_near[k], s_far[k], b0, b1, row_min_tan, row_max_floor_s,
