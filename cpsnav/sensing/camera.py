@@ -88,7 +88,13 @@ class DepthCamera:
         self._bin = self._grid.index(azimuth).astype(np.int32)
         tan_el = rz[:, None] / hnorm
         self._tan_el_max = float(tan_el.max())
-        # Per row bounds for the exact path (both monotone in v): steepest ray, farthest floor.
+        # The exact path's rows (layout.py): each row's slope per metre forward, negated
+        # (rising in v); a pixel's forward distance is its bin centre's within
+        # tan(azimuth) * step / 2 relative: a margin of a whole step, and 1e-5 for rounding.
+        self._neg_slope = -rz / rx[:, 0]
+        self._forward_margin = float(np.abs(np.tan(azimuth)).max()) * self._grid.step + 1e-5
+        self._cos_bins = np.ascontiguousarray(self._grid.directions_t[0])
+        # The same in horizontal distances (all monotone in v): steepest ray, farthest floor.
         self._row_min_tan = -tan_el.min(axis=1)  # negated: rising in v
         self._column_tan_el = -np.ascontiguousarray(tan_el.T)  # per column, rising in v
         floor_s = self._floor * hnorm  # the floor's horizontal distance per pixel
@@ -159,8 +165,9 @@ class DepthCamera:
         col = self._column_s  # inf outside the column-covering obstacles' bins
         v_full, blocks, rise = self._layout.layout(
             hits.first, hits.count, hits.offset, hits.height, hits.s_near, hits.s_far,
-            hits.s_in, self.config.mount_height, self._tan_el_max, self._row_min_tan,
-            self._row_max_floor_s, self._bin_rtl, self._column_tan_el, self._column_floor_s,
+            hits.s_in, hits.s_out, self._cos_bins, self.config.mount_height,
+            self._tan_el_max, self._forward_margin, self._neg_slope, self._row_min_tan,
+            self._row_max_floor_s, self._column_tan_el, self._column_floor_s, self._bin_rtl,
             col)
         normals, bound = NO_NORMALS, 0.0  # bound: the largest |normal| the source can give
         if rng is not None and self.config.noise:
