@@ -4,11 +4,14 @@ Reference: one `np.take` gather of a 512 x 424 float32 frame from a 512-entry ta
 random indices, into a preallocated frame), timed in the same process, interleaved with the
 measurement (gather, then the measured call; the reverse order on the next frame). Measured:
 `render_mm` with noise from a NoiseBank, as the sensor node calls it, per frame along a path
-through a scene; target median <= 2.5 x the gather's median (issue 15), on the 10-obstacle
-scene below (tall and short boxes, cylinders, walls) and on the Fig. 20 scene
-(configs/paper/fig20_burst_loss.yaml). For information: the render without noise, and the
-guidance on millimetre frames (`step_mm`, as the guidance node calls it), and what rendering
-only the consumed pixels would cost (the guidance's ROI, the recorder's scaled frames).
+through a scene; target median <= 2.5 x the gather's median (issue 15, any scene of up to
+10 obstacles), on the 10-obstacle scene below (tall and short boxes, cylinders, walls), on
+the Fig. 20 scene (configs/paper/fig20_burst_loss.yaml) and on ten low walls diagonally
+across the view: every one drawn by the exact path over most of the image, the costliest
+kind of scene found (random 10-obstacle scenes: median 1.2, the worst of 200 below 2.4).
+For information: the render without noise, and the guidance on millimetre frames
+(`step_mm`, as the guidance node calls it), and what rendering only the consumed pixels
+would cost (the guidance's ROI, the recorder's scaled frames).
 Clock: the thread's CPU time (time.thread_time), with one OpenCV thread as every agent of a
 run has (cpsnav.runtime.procs.SINGLE_THREADED): the machine's other load stays out of both
 figures (wall-clock medians on a shared 2-core machine swing by 2-4x between runs; `--clock
@@ -56,6 +59,11 @@ SCENE = [
     Wall(start=(4.0, -2.0), end=(4.0, 2.0)),
     Wall(start=(0.0, 1.8), end=(4.0, 1.8)),
     Wall(start=(0.0, -1.8), end=(4.0, -1.8)),
+]
+
+
+LOW_WALLS = [  # 0.3 m, below the camera: seen from above, drawn exactly
+    Wall(start=(0.5 + 0.3 * k, -3.0), end=(2.5 + 0.3 * k, 3.0), height=0.3) for k in range(10)
 ]
 
 
@@ -151,6 +159,10 @@ def main() -> None:
                path, gather, None)
         consumed(sensor, obstacles, path, label)
     camera = DepthCamera(SensorConfig())
+    bank = NoiseBank(np.random.default_rng(1), frame_size=camera.shape[0] * camera.shape[1])
+    report("render_mm, noise (sensor node), ten low walls",
+           lambda p: camera.render_mm(p, LOW_WALLS, bank), poses(n, 0.3), Gather(camera.shape),
+           RENDER_TARGET)
     guidance = Guidance(GuidanceConfig(), camera, RobotConfig().width)
     bank = NoiseBank(np.random.default_rng(2))
     frames = [camera.render_mm(p, SCENE, bank) for p in poses(n, 0.3)]
