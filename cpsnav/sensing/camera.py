@@ -20,10 +20,11 @@ both compiled, one call per frame for all obstacles):
 - the obstacles tall enough to cover their bins' whole columns: their s per bin (the minimum
   where they overlap), taken over the image rows they can reach;
 - any other (short, or seen from below the top): exactly, inside the image rectangle it can
-  occupy (rows down to the last whose floor, in its outer column, lies beyond the obstacle's
-  nearest point): near face below its top edge, its roof where the ray comes down onto it;
-  the rectangle's rows that descend too steeply to pass over the face anywhere take the face
-  only, the others test for the roof and for rays passing over.
+  occupy (rows from the first that can meet its top down to the last whose floor lies beyond
+  its nearest point, in forward or in horizontal distance: layout.py): near face below its
+  top edge, its roof where the ray comes down onto it; the rectangle's rows that descend too
+  steeply to pass over the face anywhere take the face only, the others test for the roof
+  and for rays passing over.
 One compiled pass over the pixels (kernel.py) then composes each row (the floor depth, the
 minimum with the obstacles), adds the noise, tests the range and writes metres or
 millimetres. Any surface a pixel sees is nearer than its floor, so the floor bounds which
