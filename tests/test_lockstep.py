@@ -318,7 +318,7 @@ def test_run_inproc_reports_a_failing_node(fake_run):
     fake_run["on_step"] = fail
     out = fake_run["run"](lossy_config(), ListSink())
     assert out.status == "aborted"
-    assert "guidance" in out.error and "ValueError: boom" in out.error
+    assert "node guidance at t=0.533 s: ValueError: boom" in out.error  # its first step > 0.5 s
     assert "boom" in out.traceback
 
 

@@ -95,6 +95,9 @@ class LossModel(ABC):
         return None
 
 
+_KEPT = LossDecision(False, "none")  # immutable: one for every message NoLoss keeps
+
+
 class NoLoss(LossModel):
     """Never loses a message (an empty stack)."""
 
@@ -103,7 +106,7 @@ class NoLoss(LossModel):
 
     def decide(self, seq: int, t_send: float) -> LossDecision:
         check_seq(seq)
-        return LossDecision(False, "none")
+        return _KEPT
 
     def decide_batch(self, seqs, t_send=None):
         seqs = check_seqs(seqs)

@@ -61,7 +61,7 @@ class _Run:
         self.seq: dict[tuple[str, str], int] = {}
         self.step_s: dict[str, float] = {}
         self.sink_s = 0.0
-        self.where = "setup"
+        self.where: str | tuple[str, int] = "setup"  # a phase, or (node, t_ns) of a step
         self.next_progress_ns = PROGRESS_EVERY_NS
         self.reported_ns = -1
 
@@ -95,7 +95,7 @@ class _Run:
         emitted: list[tuple[int, Emit]] = []
         busy = 0.0
         for t_ns, inbox in zip(g.steps, g.deliveries, strict=True):
-            self.where = f"node {g.node} at t={t_ns / NS_PER_S:.3f} s"
+            self.where = (g.node, t_ns)  # formatted only if needed (place)
             begin = perf_counter()
             emits = node.step(t_ns, inbox, rng)
             busy += perf_counter() - begin
@@ -116,6 +116,13 @@ class _Run:
             sink.on_fate(r.edge, r.record)
         self.sink_s += perf_counter() - begin
         self.progress()
+
+    def place(self) -> str:
+        """Where the run is, in words."""
+        if isinstance(self.where, str):
+            return self.where
+        node, t_ns = self.where
+        return f"node {node} at t={t_ns / NS_PER_S:.3f} s"
 
     def progress(self) -> None:
         if self.on_progress is None:
@@ -169,8 +176,8 @@ def run_inproc(
         start = _clock()
         run.loop(start)
     except KeyboardInterrupt:
-        return run.outcome("aborted", f"interrupted (Ctrl-C) during {run.where}", None, start)
+        return run.outcome("aborted", f"interrupted (Ctrl-C) during {run.place()}", None, start)
     except Exception as e:  # noqa: BLE001 - reported in the outcome, the launcher decides
-        error = f"{run.where}: {type(e).__name__}: {e}"
+        error = f"{run.place()}: {type(e).__name__}: {e}"
         return run.outcome("aborted", error, traceback.format_exc(), start)
     return run.outcome("completed", None, None, start)
