@@ -5,6 +5,7 @@ import io
 import json
 import os
 import threading
+import time
 
 import numpy as np
 from test_record import TIMING, config, feed, stream
@@ -117,16 +118,28 @@ def test_bulks_from_the_bus_are_recorded_and_a_bad_one_is_dropped_and_counted(tm
         remote.attach_bus(ep, prefix)
         assert wait_for_liveliness(session, wire.alive_key(prefix, "recorder"), 30)
         pub = session.declare_publisher(wire.out_key(prefix, "plant", "bulk"))
-        pose = m.Pose(0.0, 0.1, 0.2, 0.3)
-        data = m.encode(pose)
-        fate = wire.FateItem(0, 0, 0, 0.0, "delivered", "ideal", 0.0)
-        good = wire.BatchHeader(10_000_000, 0, [wire.Item("pose", 0, 0, len(data), 0)], [fate])
-        pub.put(data, attachment=good.pack())
-        remote.flush()
-        assert remote.status()["sim_time_s"] == 0.0 and remote.progress_ns == 0
-        pub.put(b"", attachment=good.pack())  # the payload is missing
-        remote.flush()
+        data = m.encode(m.Pose(0.0, 0.1, 0.2, 0.3))
+
+        def bulk(seq: int) -> bytes:  # the pose as emitted at 10 ms x (seq + 1)
+            t = 0.01 * (seq + 1)
+            fate = wire.FateItem(0, 0, seq, t, "delivered", "ideal", t)
+            item = wire.Item("pose", round(t * 1e9), seq, len(data), 0)
+            return wire.BatchHeader(round(t * 1e9) + 10_000_000, 0, [item], [fate]).pack()
+
+        def recorded(sim_time_s: float) -> bool:
+            """Wait for the bus (it delivers when it does) until the recorder is there."""
+            deadline = time.monotonic() + 10
+            remote.flush()
+            while remote.status()["sim_time_s"] != sim_time_s and time.monotonic() < deadline:
+                remote.flush()
+            return remote.status()["sim_time_s"] == sim_time_s
+
+        pub.put(data, attachment=bulk(0))
+        assert recorded(0.01) and remote.progress_ns == 0
+        pub.put(b"", attachment=bulk(0))  # the payload is missing, and no progress
+        pub.put(data, attachment=bulk(1))  # after the bad one, in the publisher's order
+        assert recorded(0.02)
         remote.check()  # dropped and counted, never fatal
         summary = remote.finish("aborted", "test", TIMING)
-    assert summary["links"][cfg.graph.edges[0].label]["delivered"] == 1
+    assert summary["links"][cfg.graph.edges[0].label]["delivered"] == 2
     assert summary["malformed_dropped"] == {"recorder": {"out/plant/bulk": {"time": 1}}}
