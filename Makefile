@@ -3,6 +3,8 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 OUT ?= out
+# numba compiles the render's kernels into their cache once (about 7 s), here and not in a run
+COMPILE_RENDER := from cpsnav.config import SensorConfig; from cpsnav.sensing import DepthCamera; DepthCamera(SensorConfig())
 
 .PHONY: demo test bench lint clean docker-image docker-test
 
@@ -10,6 +12,7 @@ $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[dev,dask,deploy,live]'
+	$(PY) -c "$(COMPILE_RENDER)"
 	touch $(STAMP)
 
 demo: $(STAMP)
