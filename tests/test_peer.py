@@ -14,7 +14,7 @@ from cpsnav.errors import Rejected
 from cpsnav.faults import crc
 from cpsnav.nodes import resolve_graph
 from cpsnav.runtime import wire
-from cpsnav.runtime.agent import BULK_NS, Pending
+from cpsnav.runtime.outbox import Outbox, Pending
 from cpsnav.runtime.peer import PeerSchedule
 from cpsnav.runtime.sink import ListSink
 from cpsnav.seeding import named_rng
@@ -34,8 +34,8 @@ class _Link:
 
 
 def drive_peers(config, pick_seed: int, max_batch: dict | None = None):
-    """Every node its own PeerSchedule, publishing as the agent does (every batch to the
-    nodes that wait for them; bulks every BULK_NS to the others); samples wait in
+    """Every node its own PeerSchedule, publishing as the agent does (its Outbox: batches to
+    the nodes that wait for them, bulks to the others); samples wait in
     per-link FIFOs (what one Zenoh publisher guarantees) and a seeded picker chooses what
     happens next: a node runs what it may, or the oldest sample of a link arrives."""
     log, sink = [], ListSink()
@@ -48,7 +48,7 @@ def drive_peers(config, pick_seed: int, max_batch: dict | None = None):
     pubs = {(n, stream): _Link([links[(n, d)] for d in s.downstream
                                  if scheds[d].stream == stream])
             for n, s in scheds.items() for stream in ("batch", "bulk")}
-    bulks = {n: Pending() for n in nodes}
+    outboxes = {n: Outbox(s) for n, s in scheds.items()}
     seqs: dict = {}
     picker = np.random.default_rng(pick_seed)
     idle = 0
@@ -82,15 +82,9 @@ def drive_peers(config, pick_seed: int, max_batch: dict | None = None):
         for f in fates:
             sink.on_fate(names[f.edge], FateRecord(names[f.edge], f.seq, f.t_send, f.fate,
                                                    f.state, f.t_deliver))
-        if sched.publishes_batches:
-            pubs[(node, "batch")].put(b"".join(payloads), wire.BatchHeader(
-                sched.progress_ns, 0, items, fates).pack())
-        bulk = bulks[node]
-        bulk.add(items, payloads, fates)
-        if sched.finished or sched.progress_ns - bulk.since >= BULK_NS:
-            chunks, emits, bulk_fates = bulk.take(sched.progress_ns)
-            pubs[(node, "bulk")].put(b"".join(chunks), wire.BatchHeader(
-                sched.progress_ns, 0, emits, bulk_fates).pack())
+        for stream, (chunks, emits, taken_fates) in outboxes[node].add(items, payloads, fates):
+            pubs[(node, stream)].put(b"".join(chunks), wire.BatchHeader(
+                sched.progress_ns, 0, emits, taken_fates).pack())
     return sink, log
 
 

@@ -53,6 +53,7 @@ NICE = 5  # the process's niceness increment: recording yields to the simulation
 BATCH = 256  # queued calls per write at most
 _HEAD = struct.Struct("<II")  # pickle length, number of out-of-band buffers
 _FINISH_TIMEOUT_S = 120.0
+STOP_GRID_NS = 100_000_000  # an interrupt's stop time is a multiple of this (a round time)
 
 
 # --- framing (both ends) --------------------------------------------------------------------
@@ -326,13 +327,11 @@ class _BusFeed:
 
     def stop(self) -> int:
         """An interrupt: the run ends at the step time T returned, the first multiple of
-        BULK_NS (at most the end) at or after every node's progress so far, so nothing
+        STOP_GRID_NS (at most the end) at or after every node's progress so far, so nothing
         recorded yet lies beyond it; emits after T are not recorded (counted), and
         `finished` is said once every node has run its steps up to T."""
-        from cpsnav.runtime.agent import BULK_NS
-
         front = max(self.progress.values())
-        self.stop_ns = min(self.end_ns, -(-front // BULK_NS) * BULK_NS)
+        self.stop_ns = min(self.end_ns, -(-front // STOP_GRID_NS) * STOP_GRID_NS)
         self._check_finished()
         return self.stop_ns
 

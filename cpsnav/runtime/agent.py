@@ -14,11 +14,11 @@ subscriber to the batches of each upstream node, its publishers, then the liveli
   recorder (so its session knows their subscribers: a peer learns a peer's declarations on
   their direct link, the token last), the agent runs every step its upstream nodes'
   progress allows (cpsnav.runtime.peer) with the node's generator named_rng(seed, name),
-  decides its out-edges' fates, and publishes one batch (cpsnav.runtime.wire) per run of
-  steps, and a bulk of them every BULK_NS of sim time; then it waits for the next upstream
-  batch (a node no other node waits on reads the bulks). A `stop` carrying a stop time T (an
-  interrupt) makes T the run's end: it runs its steps up to T, publishes its last bulk
-  (also when it was already past T) and goes on as at the end. When it has run its last
+  decides its out-edges' fates, and publishes its batches and bulks (cpsnav.runtime.wire)
+  when cpsnav.runtime.outbox says they are due; then it waits for the next upstream batch
+  (a node no other node waits on reads the bulks). A `stop` carrying a stop time T (an
+  interrupt) makes T the run's end: it runs its steps up to T, publishes its last batch
+  and bulk (also when it was already past T) and goes on as at the end. When it has run its last
   step it publishes a report (the one-way latency of every batch it received, its compute
   time, the time inside the node's steps (perf_counter around each), its CPU seconds (over
   its life, and since the start: cpu_run_s) and peak RSS).
@@ -56,6 +56,7 @@ from cpsnav.messages import encode
 from cpsnav.node import NS_PER_S, Delivery, Node, NodeSpec, check_emit, drop_counts, step_time
 from cpsnav.runtime import inbound, wire
 from cpsnav.runtime.inbound import Drops, MessageCheck
+from cpsnav.runtime.outbox import Outbox, Taken
 from cpsnav.runtime.peer import PeerSchedule
 from cpsnav.runtime.stats import cpu_s, process_usage
 from cpsnav.seeding import named_rng
@@ -70,38 +71,6 @@ from cpsnav.zenoh_session import (
 log = logging.getLogger("cpsnav.agent")
 _POLL_S = 0.2
 _PEERS_TIMEOUT_S = 60.0
-BULK_NS = 100_000_000  # sim time between two bulks of a node (and its last one at the end)
-
-
-class Pending:
-    """A node's batches since its last bulk, merged: the stream of the recorder and of the
-    nodes no other node waits on, which need not wake at every batch. `take` returns them
-    as one batch (fates re-pointed at the merged emits)."""
-
-    def __init__(self) -> None:
-        self.since = 0  # the progress at the last take
-        self._clear()
-
-    def _clear(self) -> None:
-        self._items: list[wire.Item] = []
-        self._chunks: list[bytes] = []
-        self._fates: list[wire.FateItem] = []
-
-    def add(self, items: list[wire.Item], chunks: list[bytes],
-            fates: list[wire.FateItem]) -> None:
-        shift = len(self._items)
-        self._fates += [f._replace(emit=f.emit + shift) for f in fates]
-        self._items += items
-        self._chunks += chunks
-
-    def take(self, progress_ns: int) -> tuple[list[bytes], list[wire.Item], list[wire.FateItem]]:
-        """(payload chunks, emits, fates) of the merged batches; empties the bulk."""
-        taken = self._chunks, self._items, self._fates
-        self._clear()
-        self.since = progress_ns
-        return taken
-
-
 _HUB_GONE = ("", b"", b"", 0)  # inbox sentinel: the hub's liveliness token went away
 
 
@@ -207,12 +176,12 @@ class Agent:
         hops: dict[str, list[int]] = {up: [] for up in sched.progress}
         busy = 0
         cpu_start = cpu_s()
-        bulk = Pending()
+        outbox = Outbox(sched)
         started = False  # upstream batches may come before the start: they are kept
         while not self.stop.is_set() and not sched.finished:
             steps = sched.runnable() if started else []
             if steps:
-                busy += self._run_batch(sched, steps, bulk)
+                busy += self._run_batch(sched, steps, outbox)
                 continue
             item = self._next(_POLL_S)
             if item is None:
@@ -235,9 +204,9 @@ class Agent:
                 sched.stop_at(stop_ns)  # an interrupt: the run ends at stop_ns
             else:
                 self._drop(key, Rejected("type", f"{type(head).__name__} in lockstep"))
-        if started and sched.finished and bulk.since != sched.progress_ns:
-            chunks, items, fates = bulk.take(sched.progress_ns)  # stopped ahead of the stop
-            self._send("bulk", chunks, sched.progress_ns, items, fates)
+        if started and sched.finished:
+            for stream, taken in outbox.rest():  # stopped ahead of the stop time
+                self._send(stream, sched.progress_ns, taken)
         report = {"node": self.name, "steps": sched.next, "hop_ns": hops, "busy_ns": busy,
                   "step_s": self.step_s, "probe_ns": self.probe_ns,
                   "usage": {**process_usage(), "cpu_run_s": cpu_s() - cpu_start},
@@ -281,9 +250,8 @@ class Agent:
         return True
 
     def _run_batch(self, sched: PeerSchedule, steps: list[tuple[int, list[Delivery]]],
-                   bulk: Pending) -> int:
-        """Run `steps`, publish their batch, add it to the bulk (published every BULK_NS of
-        sim time and at the end); the compute time (ns)."""
+                   outbox: Outbox) -> int:
+        """Run `steps` and publish what the outbox says is due; the compute time (ns)."""
         begin = time.monotonic_ns()
         items, chunks = [], []
         for t_ns, inbox in steps:
@@ -297,19 +265,15 @@ class Agent:
                 self.seq[e.port] = seq + 1
                 items.append(wire.Item(e.port, t_ns, seq, len(data), crc(data)))
                 chunks.append(data)
-        fates = sched.route(items)
+        due = outbox.add(items, chunks, sched.route(items))
         busy = time.monotonic_ns() - begin
-        if sched.publishes_batches:
-            self._send("batch", chunks, sched.progress_ns, items, fates)
-        bulk.add(items, chunks, fates)
-        if sched.finished or sched.progress_ns - bulk.since >= BULK_NS:
-            chunks, items, fates = bulk.take(sched.progress_ns)
-            self._send("bulk", chunks, sched.progress_ns, items, fates)
+        for stream, taken in due:
+            self._send(stream, sched.progress_ns, taken)
         return busy
 
-    def _send(self, stream: str, chunks: list[bytes], progress_ns: int,
-              items: list[wire.Item], fates: list[wire.FateItem]) -> None:
+    def _send(self, stream: str, progress_ns: int, taken: Taken) -> None:
         """Publish a batch (stamped before it is packed), after its probe if probing."""
+        chunks, items, fates = taken
         if self.probes:
             self.probes[stream].put(wire.PROBE.pack(time.monotonic_ns()))
         head = wire.BatchHeader(progress_ns, time.monotonic_ns(), items, fates)

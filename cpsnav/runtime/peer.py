@@ -27,10 +27,20 @@ from cpsnav.errors import Rejected
 from cpsnav.faults import CORRUPT, EdgeFaults, decide
 from cpsnav.graph import Graph
 from cpsnav.messages import Message
-from cpsnav.node import NS_PER_S, Delivery, final_progress
+from cpsnav.node import NS_PER_S, Delivery, final_progress, step_time
 from cpsnav.runtime import wire
 from cpsnav.runtime.inbound import check_crc, reject_corrupted
 from cpsnav.runtime.lockstep import StepInboxes
+
+
+def next_step(rate_hz: float, t_ns: int) -> int:
+    """The time of the first step after t_ns of a node at `rate_hz`."""
+    k = max(0, int(t_ns * rate_hz / NS_PER_S))  # within a step or so of the answer
+    while k > 0 and step_time(rate_hz, k - 1) > t_ns:
+        k -= 1
+    while step_time(rate_hz, k) <= t_ns:
+        k += 1
+    return step_time(rate_hz, k)
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,6 +73,8 @@ class PeerSchedule:
         # reads its upstream nodes' bulk stream (the recorder's), the others their batches.
         self.stream = "bulk" if node in sinks or not self.downstream else "batch"
         self.publishes_batches = any(d not in sinks for d in self.downstream)
+        self._reader_rates = sorted({graph.nodes[d].rate_hz for d in self.downstream
+                                     if d not in sinks})
         links, faults = graph.links(), graph.edge_faults()
         self.seed = graph.seed
         self.in_faults = {e.index: faults[e.name] for e in edges
@@ -86,6 +98,13 @@ class PeerSchedule:
     def progress_ns(self) -> int:
         """The time of the first step not run yet (beyond end_ns once finished)."""
         return self.times[self.next]
+
+    def unblocks(self, since_ns: int, progress_ns: int) -> bool:
+        """True if a progress of `progress_ns` (up from `since_ns`) lets a downstream node
+        that reads batches run a step it could not run before: one at a time t with
+        since_ns < t <= progress_ns, within the run (cpsnav.runtime.outbox)."""
+        until = min(progress_ns, self.end_ns)
+        return any(next_step(rate, since_ns) <= until for rate in self._reader_rates)
 
     def runnable(self) -> list[tuple[int, list[Delivery]]]:
         """The steps (time, inbox) to run now, in order; marks them run."""

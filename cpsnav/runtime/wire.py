@@ -2,14 +2,14 @@
 
 A Zenoh sample of the bus carries the envelope header (struct-packed, little-endian) as its
 attachment and message bytes (`cpsnav.messages.encode`) as its payload, so payloads are
-relayed as they are, never re-encoded. Lockstep: after each run of steps a node publishes
-one batch, the emits of those steps (an index in the header, the messages' bytes
+relayed as they are, never re-encoded. Lockstep: a node publishes batches, each the emits
+of its runs of steps since the last one (an index in the header, the messages' bytes
 concatenated in the payload), its channel decisions on them (its out-edges' Links) and its
 progress, the time of its first step not yet run; its downstream nodes subscribe to it
-directly. Every 100 ms of sim time (and at its end) it also publishes its batches since
-the last one merged into one bulk batch, for the recorder and for the nodes no other node
-waits on (the monitor), which so need not wake at every batch. Per-message samples would
-cost more in Python (a GIL-bound callback each) than they would buy. Keys, under a run
+directly. It also publishes bulks, the same merged over longer spans, for the recorder and
+for the nodes no other node waits on (the monitor), which so need not wake at every batch.
+When each goes out: cpsnav.runtime.outbox. Per-message samples would cost more (thread
+wake-ups and a GIL-bound callback each) than they would buy. Keys, under a run
 prefix `cpsnav/<run id>`:
 - `<prefix>/out/<node>/batch` and `.../bulk` (lockstep), `<prefix>/out/<node>/<port>`
   (realtime emits), `.../report` (measurements, JSON payload);

@@ -1,0 +1,83 @@
+"""When a lockstep node over Zenoh publishes what it emitted (cpsnav.runtime.wire streams).
+
+A node has two streams: batches, for the downstream nodes that wait on it, and bulks, for
+the recorder and the nodes no other node waits on (sinks: the monitor). Every Zenoh sample
+costs each end a thread wake-up or two (on this kind of machine ~0.1 ms of CPU each, more
+than the Python around it), so a node publishes only what someone can use now:
+- a batch when its progress lets a downstream node that reads batches run a step it could
+  not run before (a step t needs every upstream progress >= t, cpsnav.runtime.peer), and
+  at the end; until then its runs of steps are merged. The 30 Hz guidance feeding the 10 Hz
+  controller so sends one batch per controller step, not three;
+- a bulk every BULK_NS of sim time, when it holds BULK_BYTES of messages, and at the end.
+What is published, merged or not, is the same emits and fates in the same order, so the
+receivers' inboxes and the recording never depend on it; only when samples go out does.
+"""
+
+from cpsnav.runtime import wire
+from cpsnav.runtime.peer import PeerSchedule
+
+BULK_NS = 500_000_000  # sim time between two bulks of a node (and its last one at the end)
+BULK_BYTES = 1 << 20  # a bulk goes out once it holds this much (see below)
+Taken = tuple[list[bytes], list[wire.Item], list[wire.FateItem]]  # chunks, emits, fates
+
+
+class Pending:
+    """A node's runs of steps not yet published on one stream, merged: `take` returns them
+    as one batch (fates re-pointed at the merged emits)."""
+
+    def __init__(self) -> None:
+        self.since = 0  # the progress at the last take
+        self._clear()
+
+    def _clear(self) -> None:
+        self._items: list[wire.Item] = []
+        self._chunks: list[bytes] = []
+        self._fates: list[wire.FateItem] = []
+        self.bytes = 0
+
+    def add(self, items: list[wire.Item], chunks: list[bytes],
+            fates: list[wire.FateItem]) -> None:
+        shift = len(self._items)
+        self._fates += [f._replace(emit=f.emit + shift) for f in fates] if shift else fates
+        self._items += items
+        self._chunks += chunks
+        self.bytes += sum(i.length for i in items)
+
+    def take(self, progress_ns: int) -> Taken:
+        """(payload chunks, emits, fates) of the merged runs of steps; empties it."""
+        taken = self._chunks, self._items, self._fates
+        self._clear()
+        self.since = progress_ns
+        return taken
+
+
+class Outbox:
+    """The batch and bulk streams of the node `sched` schedules."""
+
+    def __init__(self, sched: PeerSchedule):
+        self.sched = sched
+        self.batch = Pending() if sched.publishes_batches else None
+        self.bulk = Pending()
+
+    def add(self, items: list[wire.Item], chunks: list[bytes],
+            fates: list[wire.FateItem]) -> list[tuple[str, Taken]]:
+        """Add the emits and fates of the run of steps just run; what to publish now,
+        (stream, taken) in order: the batch first."""
+        sched, out = self.sched, []
+        progress, done = sched.progress_ns, sched.finished
+        if self.batch is not None:
+            self.batch.add(items, chunks, fates)
+            if done or sched.unblocks(self.batch.since, progress):
+                out.append(("batch", self.batch.take(progress)))
+        self.bulk.add(items, chunks, fates)
+        if done or progress - self.bulk.since >= BULK_NS or self.bulk.bytes >= BULK_BYTES:
+            out.append(("bulk", self.bulk.take(progress)))
+        return out
+
+    def rest(self) -> list[tuple[str, Taken]]:
+        """At the end (a stop time already passed, so no step ran to say it): what neither
+        stream has published up to the progress yet."""
+        progress = self.sched.progress_ns
+        return [(stream, p.take(progress)) for stream, p in (("batch", self.batch),
+                                                             ("bulk", self.bulk))
+                if p is not None and p.since != progress]
