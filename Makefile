@@ -9,7 +9,7 @@ OUT ?= out
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev,dask,deploy,live]'
+	$(PY) -m pip install -q -e '.[dev,dask,deploy,live,fast]'
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -16,7 +16,6 @@ on every bus.
 `events(faults)` lists every fault's start and end for the recording's /faults topic.
 """
 
-import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -27,6 +26,11 @@ from channel.records import COPY_STATE, FateRecord
 from cpsnav.fault_config import NODE_FAULTS, FaultConfig
 from cpsnav.node import NS_PER_S, Delivery, Emit, Node
 from cpsnav.seeding import named_rng, stable_hash
+
+try:  # the extra `fast`: zlib-ng's CRC-32, the same checksum, ~15x faster on a depth frame
+    from zlib_ng.zlib_ng import crc32 as _crc32
+except ImportError:
+    from zlib import crc32 as _crc32
 
 PARTITION, REORDER, CORRUPT = "partition", "reorder", "corrupt"
 DUPLICATE = COPY_STATE
@@ -179,8 +183,8 @@ def flip_bits(data: bytes, bits: int, seed: int, edge: str, seq: int) -> bytes:
 
 
 def crc(data: bytes) -> int:
-    """The CRC-32 a sender stamps on a message's bytes."""
-    return zlib.crc32(data)
+    """The CRC-32 a sender stamps on a message's bytes (zlib's, by zlib-ng if installed)."""
+    return _crc32(data)
 
 
 # --- the record of the faults ------------------------------------------------------------

@@ -170,6 +170,20 @@ def test_flipped_bits_lie_within_32_consecutive_bits_and_the_crc_rejects_every_o
     corrupted_delivery(frame, 32, 7, FRAME, 0)  # raises if the check let it through
 
 
+def test_the_crc_is_zlibs_crc32_computed_by_zlib_ng():
+    import zlib
+
+    from zlib_ng import zlib_ng  # the extra `fast` (make install): missing, this fails
+
+    from cpsnav import faults
+
+    assert faults._crc32 is zlib_ng.crc32
+    rng = np.random.default_rng(5)
+    frame = encode(DepthFrame(0.5, rng.integers(0, 8000, (424, 512), dtype=np.uint16)))
+    for data in (b"", b"a", rng.bytes(1000), frame, frame[:-3]):
+        assert crc(data) == zlib.crc32(data)
+
+
 def test_fault_events_are_each_faults_start_and_end_in_time_order():
     config = validate_scenario("s", _scenario(
         {"kind": "partition", "edge": CMD, "at_s": 2.0, "for_s": 1.0},
