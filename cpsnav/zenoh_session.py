@@ -246,11 +246,45 @@ def wait_for_liveliness(session: zenoh.Session, key: str, timeout_s: float) -> b
 
 def received(sample: zenoh.Sample) -> Received:
     """(key, attachment, payload, arrival monotonic ns) of a sample, copied out of it (a
-    queued sample would pin the sender's shared memory)."""
+    queued sample would pin the sender's shared memory; a payload in shared memory is read
+    from it directly, which skips the zero fill of `to_bytes`)."""
     arrival = time.monotonic_ns()
     att = sample.attachment
+    shm = sample.payload.as_shm()
     return (str(sample.key_expr), b"" if att is None else att.to_bytes(),
-            sample.payload.to_bytes(), arrival)
+            sample.payload.to_bytes() if shm is None else bytes(shm), arrival)
+
+
+class SharedPayloads:
+    """Payloads of puts from their chunks (a batch's messages): from `min_bytes` on written
+    once into this process's own shared-memory pool of `pool_bytes` (made at the first), which
+    Zenoh hands to the receivers as it is, instead of joined into bytes that Zenoh copies
+    twice more (into a ZBytes, then into its transport's pool: about 0.1 ms more CPU per
+    depth frame, measured). Joined bytes when the pool is full or shared memory is
+    unavailable; a receiver on another host gets the bytes either way."""
+
+    def __init__(self, min_bytes: int = 1 << 16, pool_bytes: int = 16 << 20):
+        self.min_bytes, self.pool_bytes = min_bytes, pool_bytes
+        self._provider = None
+        self._usable = True
+
+    def build(self, chunks: list[bytes]) -> bytes | zenoh.ZBytes:
+        size = sum(len(c) for c in chunks)
+        if size < self.min_bytes or not self._usable:
+            return b"".join(chunks)
+        try:
+            if self._provider is None:
+                self._provider = zenoh.shm.ShmProvider.default_backend(self.pool_bytes)
+            buf = self._provider.alloc(size, zenoh.shm.GarbageCollect())
+        except (zenoh.ZError, AttributeError) as e:  # full now; or no shared memory at all
+            self._usable = self._provider is not None
+            log.debug("no shared-memory buffer of %d bytes: %s", size, e)
+            return b"".join(chunks)
+        at = 0
+        for c in chunks:
+            buf[at:at + len(c)] = c
+            at += len(c)
+        return zenoh.ZBytes(buf)
 
 
 def subscribe_queue(session: zenoh.Session, key: str,

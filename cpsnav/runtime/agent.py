@@ -61,6 +61,7 @@ from cpsnav.runtime.peer import PeerSchedule
 from cpsnav.runtime.stats import cpu_s, process_usage
 from cpsnav.seeding import named_rng
 from cpsnav.zenoh_session import (
+    SharedPayloads,
     TokenWatch,
     close_all_quietly,
     close_quietly,
@@ -88,6 +89,7 @@ class Agent:
         self.stop = threading.Event()
         self.seq = dict.fromkeys(spec.outputs, 0)
         self.step_s = 0.0  # seconds inside the node's steps
+        self.payloads = SharedPayloads()
         block = zenoh.CongestionControl.BLOCK
         self.pubs = {
             leaf: session.declare_publisher(
@@ -168,7 +170,7 @@ class Agent:
         seq = self.seq[port]
         self.seq[port] = seq + 1
         head = wire.EmitHeader(t_ns, seq, time.monotonic_ns()).pack()
-        self.pubs[port].put(encode(msg), attachment=head)
+        self.pubs[port].put(self.payloads.build([encode(msg)]), attachment=head)
 
     # --- lockstep ------------------------------------------------------------------------
 
@@ -277,7 +279,7 @@ class Agent:
         if self.probes:
             self.probes[stream].put(wire.PROBE.pack(time.monotonic_ns()))
         head = wire.BatchHeader(progress_ns, time.monotonic_ns(), items, fates)
-        self.pubs[stream].put(b"".join(chunks), attachment=head.pack())
+        self.pubs[stream].put(self.payloads.build(chunks), attachment=head.pack())
 
     # --- realtime ------------------------------------------------------------------------
 
