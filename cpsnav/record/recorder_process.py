@@ -45,7 +45,7 @@ from cpsnav.messages import Message, decode, encode
 from cpsnav.node import final_progress
 from cpsnav.runtime import inbound, wire
 from cpsnav.runtime.inbound import Drops
-from cpsnav.runtime.procs import SINGLE_THREADED, describe_exit
+from cpsnav.runtime.procs import CHILD_ENV, describe_exit
 from cpsnav.runtime.stats import process_usage
 
 STATUS_EVERY_S = 0.25
@@ -117,7 +117,7 @@ class RecorderProcess:
                 [*command, "--out", str(self.out_dir), "--config", str(config_path),
                  "--meta", json.dumps(meta, default=str)],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err, process_group=0,
-                env={**os.environ, **SINGLE_THREADED},
+                env={**os.environ, **CHILD_ENV},
             )
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._status: dict[str, Any] = {}
