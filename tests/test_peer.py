@@ -14,7 +14,7 @@ from cpsnav.errors import Rejected
 from cpsnav.faults import crc
 from cpsnav.nodes import resolve_graph
 from cpsnav.runtime import wire
-from cpsnav.runtime.outbox import Outbox, Pending
+from cpsnav.runtime.outbox import BULK_BYTES, Outbox, Pending
 from cpsnav.runtime.peer import PeerSchedule
 from cpsnav.runtime.sink import ListSink
 from cpsnav.seeding import named_rng
@@ -152,3 +152,45 @@ def test_a_bulk_is_its_batches_merged_with_fates_pointing_at_the_same_emits():
     assert bulk.since == 20
     assert bulk.take(30) == ([], [], []) and bulk.since == 30
 
+
+
+def _guidance_run(outbox: Outbox, sched: PeerSchedule) -> list[tuple[str, int]]:
+    """Run the guidance's steps one at a time, as the sensor's batches allow; (stream,
+    progress) of every publication its outbox makes."""
+    out = []
+    for progress in (sched.times[k] for k in range(1, sched.n_steps + 1)):
+        sched.receive("sensor", wire.BatchHeader(progress, 0, [], []), [], _read)
+        for t, _ in sched.runnable():
+            item = wire.Item("desired", t, 0, 10, 0)
+            out += [(stream, sched.progress_ns) for stream, _ in
+                    outbox.add([item], [b"0123456789"], sched.route([item]))]
+    return out
+
+
+def test_a_batch_goes_out_when_it_lets_a_downstream_node_run_a_step_and_at_the_end():
+    config = lossy_config(1.0)
+    graph = resolve_graph(config)
+    sched = PeerSchedule(graph, "guidance")  # 30 Hz, feeding the 10 Hz controller
+    published = _guidance_run(Outbox(sched), sched)
+    batches = [p for stream, p in published if stream == "batch"]
+    # one batch per controller step (its progress reaches the step's time), then the end
+    assert batches == [100_000_000 * k for k in range(1, 11)] + [sched.progress_ns]
+    bulks = [p for stream, p in published if stream == "bulk"]
+    assert bulks == [500_000_000, 1_000_000_000, sched.progress_ns]
+    assert sched.unblocks(0, 100_000_000) and not sched.unblocks(0, 99_999_999)
+    assert not sched.unblocks(100_000_000, 166_666_667)
+
+
+def test_a_bulk_goes_out_once_it_holds_bulk_bytes():
+    graph = resolve_graph(lossy_config(0.3))
+    sched = PeerSchedule(graph, "sensor", max_batch=1)  # a frame a batch
+    outbox = Outbox(sched)
+    sched.receive("plant", wire.BatchHeader(200_000_000, 0, [], []), [], _read)
+    frame = bytes(BULK_BYTES // 3 + 1)
+    streams = []
+    while steps := sched.runnable():
+        (t, _), = steps
+        streams.append([s for s, _ in outbox.add([wire.Item("frame", t, 0, len(frame), 0)],
+                                                 [frame], [])])
+    assert streams == [["batch"], ["batch"], ["batch", "bulk"], ["batch"], ["batch"],
+                       ["batch", "bulk"], ["batch"]]  # the frames at 0, 33, ... 200 ms
