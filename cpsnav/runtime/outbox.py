@@ -17,7 +17,9 @@ from cpsnav.runtime import wire
 from cpsnav.runtime.peer import PeerSchedule
 
 BULK_NS = 500_000_000  # sim time between two bulks of a node (and its last one at the end)
-BULK_BYTES = 1 << 20  # a bulk goes out once it holds this much (see below)
+# a bulk goes out once it holds this much: the sensor's then carries 3 frames; bulks of 4 MiB
+# cost the sensor more CPU, not less (measured)
+BULK_BYTES = 1 << 20
 Taken = tuple[list[bytes], list[wire.Item], list[wire.FateItem]]  # chunks, emits, fates
 
 
