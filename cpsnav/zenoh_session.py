@@ -42,6 +42,7 @@ log = logging.getLogger(__name__)
 Received = tuple[str, bytes, bytes, int]  # key, attachment, payload, arrival monotonic ns
 AUTH_ENV = "CPSNAV_ZENOH_AUTH"  # an agent's environment: the path of its run's credentials
 CONNECT_TIMEOUT_S = 30.0  # a client retries its router this long (they may start together)
+SHM_MIN = 1 << 16  # payloads from this size on go through shared memory (SharedPayloads)
 
 
 def free_port() -> int:
@@ -110,6 +111,11 @@ def session_config(mode: str, listen: Sequence[str], connect: Sequence[str],
     conf = zenoh.Config() if base is None else base
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", "false")
+    # Zenoh's own shared-memory pool (16 MiB, made at the first put above the threshold)
+    # only from SHM_MIN on, where SharedPayloads would have used one of its own: a bulk of
+    # a few kB goes inline instead of making a node that sends no large payload map a pool
+    conf.insert_json5("transport/shared_memory/transport_optimization/message_size_threshold",
+                      str(SHM_MIN))
     conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     if auth is not None:
@@ -263,7 +269,7 @@ class SharedPayloads:
     depth frame, measured). Joined bytes when the pool is full or shared memory is
     unavailable; a receiver on another host gets the bytes either way."""
 
-    def __init__(self, min_bytes: int = 1 << 16, pool_bytes: int = 16 << 20):
+    def __init__(self, min_bytes: int = SHM_MIN, pool_bytes: int = 16 << 20):
         self.min_bytes, self.pool_bytes = min_bytes, pool_bytes
         self._provider = None
         self._usable = True
