@@ -11,7 +11,7 @@ COMPILE_RENDER := from cpsnav.config import SensorConfig; from cpsnav.sensing im
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev,dask,deploy,live]'
+	$(PY) -m pip install -q -e '.[dev,dask,deploy,live,fast]'
 	$(PY) -c "$(COMPILE_RENDER)"
 	touch $(STAMP)
 

@@ -42,6 +42,7 @@ log = logging.getLogger(__name__)
 Received = tuple[str, bytes, bytes, int]  # key, attachment, payload, arrival monotonic ns
 AUTH_ENV = "CPSNAV_ZENOH_AUTH"  # an agent's environment: the path of its run's credentials
 CONNECT_TIMEOUT_S = 30.0  # a client retries its router this long (they may start together)
+SHM_MIN = 1 << 16  # payloads from this size on go through shared memory (SharedPayloads)
 
 
 def free_port() -> int:
@@ -110,6 +111,11 @@ def session_config(mode: str, listen: Sequence[str], connect: Sequence[str],
     conf = zenoh.Config() if base is None else base
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", "false")
+    # Zenoh's own shared-memory pool (16 MiB, made at the first put above the threshold)
+    # only from SHM_MIN on, where SharedPayloads would have used one of its own: a bulk of
+    # a few kB goes inline instead of making a node that sends no large payload map a pool
+    conf.insert_json5("transport/shared_memory/transport_optimization/message_size_threshold",
+                      str(SHM_MIN))
     conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     if auth is not None:
@@ -246,11 +252,45 @@ def wait_for_liveliness(session: zenoh.Session, key: str, timeout_s: float) -> b
 
 def received(sample: zenoh.Sample) -> Received:
     """(key, attachment, payload, arrival monotonic ns) of a sample, copied out of it (a
-    queued sample would pin the sender's shared memory)."""
+    queued sample would pin the sender's shared memory; a payload in shared memory is read
+    from it directly, which skips the zero fill of `to_bytes`)."""
     arrival = time.monotonic_ns()
     att = sample.attachment
+    shm = sample.payload.as_shm()
     return (str(sample.key_expr), b"" if att is None else att.to_bytes(),
-            sample.payload.to_bytes(), arrival)
+            sample.payload.to_bytes() if shm is None else bytes(shm), arrival)
+
+
+class SharedPayloads:
+    """Payloads of puts from their chunks (a batch's messages): from `min_bytes` on written
+    once into this process's own shared-memory pool of `pool_bytes` (made at the first), which
+    Zenoh hands to the receivers as it is, instead of joined into bytes that Zenoh copies
+    twice more (into a ZBytes, then into its transport's pool: about 0.1 ms more CPU per
+    depth frame, measured). Joined bytes when the pool is full or shared memory is
+    unavailable; a receiver on another host gets the bytes either way."""
+
+    def __init__(self, min_bytes: int = SHM_MIN, pool_bytes: int = 16 << 20):
+        self.min_bytes, self.pool_bytes = min_bytes, pool_bytes
+        self._provider = None
+        self._usable = True
+
+    def build(self, chunks: list[bytes]) -> bytes | zenoh.ZBytes:
+        size = sum(len(c) for c in chunks)
+        if size < self.min_bytes or not self._usable:
+            return b"".join(chunks)
+        try:
+            if self._provider is None:
+                self._provider = zenoh.shm.ShmProvider.default_backend(self.pool_bytes)
+            buf = self._provider.alloc(size, zenoh.shm.GarbageCollect())
+        except (zenoh.ZError, AttributeError) as e:  # full now; or no shared memory at all
+            self._usable = self._provider is not None
+            log.debug("no shared-memory buffer of %d bytes: %s", size, e)
+            return b"".join(chunks)
+        at = 0
+        for c in chunks:
+            buf[at:at + len(c)] = c
+            at += len(c)
+        return zenoh.ZBytes(buf)
 
 
 def subscribe_queue(session: zenoh.Session, key: str,

@@ -14,7 +14,7 @@ from cpsnav.errors import Rejected
 from cpsnav.faults import crc
 from cpsnav.nodes import resolve_graph
 from cpsnav.runtime import wire
-from cpsnav.runtime.agent import BULK_NS, Pending
+from cpsnav.runtime.outbox import BULK_BYTES, Outbox, Pending
 from cpsnav.runtime.peer import PeerSchedule
 from cpsnav.runtime.sink import ListSink
 from cpsnav.seeding import named_rng
@@ -34,8 +34,8 @@ class _Link:
 
 
 def drive_peers(config, pick_seed: int, max_batch: dict | None = None):
-    """Every node its own PeerSchedule, publishing as the agent does (every batch to the
-    nodes that wait for them; bulks every BULK_NS to the others); samples wait in
+    """Every node its own PeerSchedule, publishing as the agent does (its Outbox: batches to
+    the nodes that wait for them, bulks to the others); samples wait in
     per-link FIFOs (what one Zenoh publisher guarantees) and a seeded picker chooses what
     happens next: a node runs what it may, or the oldest sample of a link arrives."""
     log, sink = [], ListSink()
@@ -48,7 +48,7 @@ def drive_peers(config, pick_seed: int, max_batch: dict | None = None):
     pubs = {(n, stream): _Link([links[(n, d)] for d in s.downstream
                                  if scheds[d].stream == stream])
             for n, s in scheds.items() for stream in ("batch", "bulk")}
-    bulks = {n: Pending() for n in nodes}
+    outboxes = {n: Outbox(s) for n, s in scheds.items()}
     seqs: dict = {}
     picker = np.random.default_rng(pick_seed)
     idle = 0
@@ -82,15 +82,9 @@ def drive_peers(config, pick_seed: int, max_batch: dict | None = None):
         for f in fates:
             sink.on_fate(names[f.edge], FateRecord(names[f.edge], f.seq, f.t_send, f.fate,
                                                    f.state, f.t_deliver))
-        if sched.publishes_batches:
-            pubs[(node, "batch")].put(b"".join(payloads), wire.BatchHeader(
-                sched.progress_ns, 0, items, fates).pack())
-        bulk = bulks[node]
-        bulk.add(items, payloads, fates)
-        if sched.finished or sched.progress_ns - bulk.since >= BULK_NS:
-            chunks, emits, bulk_fates = bulk.take(sched.progress_ns)
-            pubs[(node, "bulk")].put(b"".join(chunks), wire.BatchHeader(
-                sched.progress_ns, 0, emits, bulk_fates).pack())
+        for stream, (chunks, emits, taken_fates) in outboxes[node].add(items, payloads, fates):
+            pubs[(node, stream)].put(b"".join(chunks), wire.BatchHeader(
+                sched.progress_ns, 0, emits, taken_fates).pack())
     return sink, log
 
 
@@ -158,3 +152,45 @@ def test_a_bulk_is_its_batches_merged_with_fates_pointing_at_the_same_emits():
     assert bulk.since == 20
     assert bulk.take(30) == ([], [], []) and bulk.since == 30
 
+
+
+def _guidance_run(outbox: Outbox, sched: PeerSchedule) -> list[tuple[str, int]]:
+    """Run the guidance's steps one at a time, as the sensor's batches allow; (stream,
+    progress) of every publication its outbox makes."""
+    out = []
+    for progress in (sched.times[k] for k in range(1, sched.n_steps + 1)):
+        sched.receive("sensor", wire.BatchHeader(progress, 0, [], []), [], _read)
+        for t, _ in sched.runnable():
+            item = wire.Item("desired", t, 0, 10, 0)
+            out += [(stream, sched.progress_ns) for stream, _ in
+                    outbox.add([item], [b"0123456789"], sched.route([item]))]
+    return out
+
+
+def test_a_batch_goes_out_when_it_lets_a_downstream_node_run_a_step_and_at_the_end():
+    config = lossy_config(1.0)
+    graph = resolve_graph(config)
+    sched = PeerSchedule(graph, "guidance")  # 30 Hz, feeding the 10 Hz controller
+    published = _guidance_run(Outbox(sched), sched)
+    batches = [p for stream, p in published if stream == "batch"]
+    # one batch per controller step (its progress reaches the step's time), then the end
+    assert batches == [100_000_000 * k for k in range(1, 11)] + [sched.progress_ns]
+    bulks = [p for stream, p in published if stream == "bulk"]
+    assert bulks == [500_000_000, 1_000_000_000, sched.progress_ns]
+    assert sched.unblocks(0, 100_000_000) and not sched.unblocks(0, 99_999_999)
+    assert not sched.unblocks(100_000_000, 166_666_667)
+
+
+def test_a_bulk_goes_out_once_it_holds_bulk_bytes():
+    graph = resolve_graph(lossy_config(0.3))
+    sched = PeerSchedule(graph, "sensor", max_batch=1)  # a frame a batch
+    outbox = Outbox(sched)
+    sched.receive("plant", wire.BatchHeader(200_000_000, 0, [], []), [], _read)
+    frame = bytes(BULK_BYTES // 3 + 1)
+    streams = []
+    while steps := sched.runnable():
+        (t, _), = steps
+        streams.append([s for s, _ in outbox.add([wire.Item("frame", t, 0, len(frame), 0)],
+                                                 [frame], [])])
+    assert streams == [["batch"], ["batch"], ["batch", "bulk"], ["batch"], ["batch"],
+                       ["batch", "bulk"], ["batch"]]  # the frames at 0, 33, ... 200 ms
