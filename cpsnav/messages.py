@@ -259,8 +259,11 @@ def encode(msg: Message) -> bytes:
 
 
 def decode(data: bytes | bytearray | memoryview) -> Message:
-    """The message in `data`; MessageError if it is not one."""
-    data = bytes(data)
+    """The message in `data`; MessageError if it is not one. A DepthFrame's array is a
+    read-only view of `data` when that is bytes or a slice of bytes (nothing can change
+    them), else of a copy."""
+    if not isinstance(data.obj if isinstance(data, memoryview) else data, bytes):
+        data = bytes(data)
     if not data:
         raise MessageError("empty payload")
     cls = TYPES.get(data[0])

@@ -84,14 +84,16 @@ def _unpack_items(data: bytes, offset: int, n: int) -> tuple[list[Item], int]:
     return items, end
 
 
-def split_payload(payload: bytes, items: list[Item]) -> list[bytes]:
-    """The message bytes of each item; MessageError if the lengths do not add up."""
+def split_payload(payload: bytes, items: list[Item]) -> list[memoryview]:
+    """The message bytes of each item, as slices of `payload` (not copied); MessageError if
+    the lengths do not add up."""
     if sum(i.length for i in items) != len(payload):
         raise MessageError(f"batch payload of {len(payload)} bytes, items say "
                            f"{sum(i.length for i in items)}")
+    view = memoryview(payload)
     out, at = [], 0
     for i in items:
-        out.append(payload[at:at + i.length])
+        out.append(view[at:at + i.length])
         at += i.length
     return out
 
