@@ -405,18 +405,19 @@ def test_too_steep_tilt_is_a_config_error():
         DepthCamera(CFG.model_copy(update={"tilt_deg": 70.0}))
 
 
-def test_numba_loads_only_with_a_camera():
-    # The compiled pass brings numba (about 70 MiB per process): an agent process resolves
+def test_numba_loads_only_where_frames_are_rendered():
+    # The compiled pass brings numba (about 110 MiB per process): an agent process resolves
     # the whole graph (node_factory imports every kind) but loads numba only if its node
-    # makes a camera.
+    # renders: the guidance's camera gives its geometry and ground only.
     code = (
         "import sys, cpsnav\n"
         "from cpsnav.nodes import node_factory\n"
         "_, make = node_factory(cpsnav.load_scenario(sys.argv[1]))\n"
         "make('controller')\n"
-        "before = 'numba' in sys.modules\n"
-        "make('sensor')\n"
-        "print(before, 'numba' in sys.modules)\n"
+        "make('guidance').guidance.camera.ground_depth()\n"
+        "loaded = ['numba' in sys.modules]\n"
+        "make('sensor').camera.render((0.0, 0.0, 0.0), [])\n"
+        "print(*loaded, 'numba' in sys.modules)\n"
     )
     done = subprocess.run([sys.executable, "-c", code, str(FIG20)], capture_output=True,
                           text=True, check=False, timeout=120)

@@ -109,13 +109,13 @@ class DepthCamera:
         self._hi = np.float32(config.max_range)
         self._column_s = np.full(azimuth_bins, np.inf, dtype=np.float32)
         self._dead: dict[float, int] = {}  # per noise bound
-        # The compiled modules bring numba (about 70 MiB and 0.1 s per process): imported by
-        # the first camera (raycast_kernel.py by its first FootprintSet), so that the
-        # processes without one (controller, plant, ...) never load it.
-        self._kernel = importlib.import_module("cpsnav.sensing.kernel")
-        self._layout = importlib.import_module("cpsnav.sensing.layout")
-        self._cache: tuple[tuple[Obstacle, ...], FootprintSet] = ((), FootprintSet([], self._grid))
-        self._ground = self.render((0.0, 0.0, 0.0), [])
+        self._cache: tuple[tuple[Obstacle, ...], FootprintSet] | None = None
+        # The floor alone, as a render without obstacles and noise gives it (no arithmetic:
+        # the range test of the capped floor): a camera that never renders (the guidance's)
+        # never loads the compiled modules (numba: about 110 MiB and 0.5 s per process).
+        floor = self._floor_capped
+        ground_row = np.where((self._lo < floor) & (floor <= self._hi), floor, np.float32(0))
+        self._ground = np.repeat(ground_row[:, None], w, axis=1)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -164,7 +164,8 @@ class DepthCamera:
         pose = (float(pose[0]), float(pose[1]), float(pose[2]))
         hits = self._footprints(obstacles).cast(pose)
         col = self._column_s  # inf outside the column-covering obstacles' bins
-        v_full, blocks, rise = self._layout.layout(
+        kernel, layout = _compiled()
+        v_full, blocks, rise = layout.layout(
             hits.first, hits.count, hits.offset, hits.height, hits.s_near, hits.s_far,
             hits.s_in, hits.s_out, self._cos_bins, self.config.mount_height,
             self._tan_el_max, self._forward_margin, self._neg_slope, self._row_min_tan,
@@ -178,7 +179,6 @@ class DepthCamera:
             else:
                 normals, bound = standard_normals(rng, n), standard_normals_bound()
                 normals.flags.writeable = False  # one compiled kernel for both kinds
-        kernel = self._kernel
         frame = kernel.render_metres if out.dtype == np.float32 else kernel.render_millimetres
         frame(out, self._dead_row(bound), self._floor_capped, self._inv_hnorm, self._bin, col,
               v_full, blocks, rise, hits.s_in, hits.s_out, self._inv_rz, self._rows_up,
@@ -189,8 +189,8 @@ class DepthCamera:
 
     def _footprints(self, obstacles: Sequence[Obstacle]) -> FootprintSet:
         """World-frame footprints, cached while the same (immutable) obstacles come in."""
-        key, prepared = self._cache
-        same = len(key) == len(obstacles) and all(
+        key, prepared = self._cache or ((), None)
+        same = prepared is not None and len(key) == len(obstacles) and all(
             a is b for a, b in zip(key, obstacles, strict=True)
         )
         if not same:
@@ -220,3 +220,11 @@ def to_millimetres(depth: np.ndarray) -> np.ndarray:
 def from_millimetres(depth_mm: np.ndarray) -> np.ndarray:
     """uint16 millimetres back to float32 metres."""
     return depth_mm.astype(np.float32) * np.float32(1.0 / MM_PER_M)
+
+
+def _compiled():
+    """The compiled modules (kernel.py, layout.py; raycast_kernel.py comes with the first
+    FootprintSet), imported at the first render: numba is loaded only by a process that
+    renders."""
+    return (importlib.import_module("cpsnav.sensing.kernel"),
+            importlib.import_module("cpsnav.sensing.layout"))

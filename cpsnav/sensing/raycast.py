@@ -90,7 +90,7 @@ class FootprintSet:
             s_near=np.zeros(n), s_far=np.zeros(n),
             s_in=np.empty(n * grid.count, np.float32), s_out=np.empty(n * grid.count, np.float32),
         )
-        # numba comes with the camera (camera.py): imported here, as the kernel there.
+        # numba comes with the first render (camera.py): imported here, as the kernel there.
         self._kernel = importlib.import_module("cpsnav.sensing.raycast_kernel")
 
     def cast(self, pose: tuple[float, float, float]) -> Hits:
