@@ -4,7 +4,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 OUT ?= out
 # numba compiles the render's kernels into their cache once (about 7 s), here and not in a run
-COMPILE_RENDER := from cpsnav.config import SensorConfig; from cpsnav.sensing import DepthCamera; DepthCamera(SensorConfig())
+COMPILE_RENDER := from cpsnav.config import SensorConfig; from cpsnav.sensing import DepthCamera; c = DepthCamera(SensorConfig()); c.render((0, 0, 0), []); c.render_mm((0, 0, 0), [])
 
 .PHONY: demo test bench lint clean docker-image docker-test
 

@@ -42,7 +42,8 @@ RUN if [ -e /opt/venv/.offline ]; then \
 # numba's cache of the render's kernels, compiled here once (about 7 s) and not in every
 # container's sensor and guidance (a container's user may not write /app)
 RUN /opt/venv/bin/python -c "from cpsnav.config import SensorConfig; \
-    from cpsnav.sensing import DepthCamera; DepthCamera(SensorConfig())"
+    from cpsnav.sensing import DepthCamera; c = DepthCamera(SensorConfig()); \
+    c.render((0, 0, 0), []); c.render_mm((0, 0, 0), [])"
 # matplotlib wants a writable config folder; a container may run as any user (--user)
 ENV PATH=/opt/venv/bin:$PATH MPLCONFIGDIR=/tmp/matplotlib PYTHONDONTWRITEBYTECODE=1
 ENTRYPOINT ["cpsnav"]
