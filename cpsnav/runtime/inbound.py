@@ -17,6 +17,7 @@ import logging
 import math
 import time
 from dataclasses import fields
+from typing import Any
 
 from cpsnav.errors import MessageError, Rejected
 from cpsnav.faults import crc, flip_bits
@@ -151,3 +152,14 @@ def reported_node_drops(reports: dict[str, dict]) -> dict[str, dict[str, int]]:
     """The summary's `node_drops` from the agents' reports (a report without them: none)."""
     counts = {n: r.get("node_drops") for n, r in reports.items()}
     return node_drops({n: c for n, c in counts.items() if isinstance(c, dict)})
+
+
+def report_figures(reports: dict[str, dict], receivers: dict[str, dict] | None = None
+                   ) -> dict[str, Any]:
+    """What a Zenoh run's summary takes from its agents' reports: each node's step time and
+    process usage, the messages each receiver dropped (`receivers`: more of them, e.g. the
+    hub's, as {name: {"malformed_dropped": counts}}) and the nodes' own drops."""
+    return {"step_time_s": {n: r.get("step_s") for n, r in sorted(reports.items())},
+            "process_usage": {n: r.get("usage") for n, r in sorted(reports.items())},
+            "malformed_dropped": malformed_dropped({**reports, **(receivers or {})}),
+            "node_drops": reported_node_drops(reports)}

@@ -196,7 +196,4 @@ def _figures(graph: Graph, reports: dict[str, dict]) -> dict[str, Any]:
                        "malformed_dropped": sum(n for counts in r.get(
                            "malformed_dropped", {}).values() for n in counts.values())}
     return {"link_latency_ms": latency, "step_timing_ms": steps,
-            "step_time_s": {n: r.get("step_s") for n, r in sorted(reports.items())},
-            "process_usage": {n: r.get("usage") for n, r in sorted(reports.items())},
-            "malformed_dropped": inbound.malformed_dropped(reports),
-            "node_drops": inbound.reported_node_drops(reports)}
+            **inbound.report_figures(reports)}

@@ -336,11 +336,8 @@ def _lockstep(graph: Graph, recorder, inbox, pubs, agents, line, timing: dict) -
     if "raw_hop_ms" in timing:
         timing["raw_hop_malformed_dropped"] = sum(r["probes_malformed"] for r in reports.values())
     timing["agent_busy_s"] = {n: r["busy_ns"] / 1e9 for n, r in sorted(reports.items())}
-    timing["step_time_s"] = {n: r["step_s"] for n, r in sorted(reports.items())}
-    timing["process_usage"] = {n: r["usage"] for n, r in sorted(reports.items())}
-    timing["malformed_dropped"] = inbound.malformed_dropped(
-        {**reports, "hub": {"malformed_dropped": watch.drops.counts}})
-    timing["node_drops"] = inbound.reported_node_drops(reports)
+    timing.update(inbound.report_figures(
+        reports, {"hub": {"malformed_dropped": watch.drops.counts}}))
     if graph.faults:
         timing["fault_rejected"] = {edge: n for r in reports.values()
                                     for edge, n in r.get("fault_rejected", {}).items()}
