@@ -28,7 +28,7 @@ INF = np.float32(np.inf)
 ZERO = np.float32(0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def render_metres(out, dead, floor, inv_hnorm, bins, column_s, v_full, blocks, rise, s_in,
                   s_out, inv_rz, rows_up, normals, lo, hi):
     """The frame in float32 metres into `out` (height x width)."""
@@ -49,7 +49,7 @@ def render_metres(out, dead, floor, inv_hnorm, bins, column_s, v_full, blocks, r
     out[dead:, :] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def render_millimetres(out, dead, floor, inv_hnorm, bins, column_s, v_full, blocks, rise,
                        s_in, s_out, inv_rz, rows_up, normals, lo, hi):
     """The frame in uint16 millimetres into `out`: rint(z * 1000) (float32 product, ties to
