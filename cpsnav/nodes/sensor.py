@@ -28,6 +28,7 @@ class SensorNode(PureNode):
         super().__init__(ctx)
         config = ctx.scenario
         self.camera = shared(DepthCamera, config.sensor)
+        self.camera.load_compiled()
         self.obstacles = list(config.world.obstacles)
         start = config.robot.start
         self.pose: Pose | None = None

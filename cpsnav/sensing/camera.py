@@ -121,6 +121,12 @@ class DepthCamera:
     def shape(self) -> tuple[int, int]:
         return self.config.height, self.config.width
 
+    def load_compiled(self) -> None:
+        """Load the compiled millimetre render now (numba: about 0.5 s in a process, the
+        first time; compiled once per checkout), not in the first frame: a node that renders
+        calls it when it is built, so that its steps' times are the frames' own."""
+        self._render_into(np.empty(self.shape, np.uint16), (0.0, 0.0, 0.0), [], None)
+
     def ground_depth(self) -> np.ndarray:
         """The ground-only depth map of this mount (Fig. 5a), range-limited, noise-free."""
         return self._ground.copy()
