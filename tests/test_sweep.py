@@ -86,6 +86,14 @@ def test_a_second_run_resumes_and_runs_nothing(reference):
     assert again.ran == 0 and (out / "results.csv").read_bytes() == before
 
 
+SHM = Path("/dev/shm")
+
+
+def _semaphores() -> set[str]:
+    """The names of the multiprocessing semaphores in /dev/shm."""
+    return {p.name for p in SHM.glob("sem.mp-*")}
+
+
 def test_killed_with_sigkill_and_resumed_equals_the_uninterrupted_sweep(reference, tmp_path):
     tmp, out, _ = reference
     data = dict(GRID, set=["run.duration_s=4.0"])  # longer runs: the kill lands mid-sweep
@@ -95,6 +103,7 @@ def test_killed_with_sigkill_and_resumed_equals_the_uninterrupted_sweep(referenc
     cut = tmp_path / "cut"
     command = [sys.executable, "-m", "cpsnav.cli", "sweep", str(sweep), "--out", str(cut),
                "--workers", "2"]
+    semaphores = _semaphores()
     proc = subprocess.Popen(command, cwd=ROOT, start_new_session=True,
                             stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
     try:
@@ -107,6 +116,10 @@ def test_killed_with_sigkill_and_resumed_equals_the_uninterrupted_sweep(referenc
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(10)
+        # the group's SIGKILL took the pool's resource tracker too: its semaphores stay
+        for name in _semaphores() - semaphores:
+            (SHM / name).unlink(missing_ok=True)
     finished = len(list(cut.glob("runs/*/outcome.json")))
     assert 3 <= finished < 12
     time.sleep(1.0)  # the runs' child processes see their worker gone and end
