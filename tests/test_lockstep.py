@@ -119,8 +119,8 @@ def drive(config, pick_seed=None, one_at_a_time=False, on_step=None):
                 seqs[(g.node, e.port)] = seq + 1
                 sink.on_emit(g.node, e.port, t, seq, e.msg, None)
                 emitted.append((t, e))
-        for r in sched.complete(g.node, emitted):
-            sink.on_fate(r.edge, r.record)
+        for edge, record in sched.complete(g.node, emitted):
+            sink.on_fate(edge, record)
     return sink, log, grants_seen, sched
 
 

@@ -112,8 +112,8 @@ class _Run:
         self.where = f"routing the emits of {g.node}"
         routed = self.sched.complete(g.node, emitted)
         begin = perf_counter()
-        for r in routed:
-            sink.on_fate(r.edge, r.record)
+        for edge, record in routed:
+            sink.on_fate(edge, record)
         self.sink_s += perf_counter() - begin
         self.progress()
 

@@ -5,7 +5,7 @@ The in-process bus runs on it; over Zenoh every agent keeps its own share of the
 State: per node, its step times (cpsnav.node.step_time, <= end_ns), the first step
 not yet granted, the first step not yet completed, busy or idle, and the deliveries waiting
 for each of its future steps; one seeded channel Link per edge. Inputs: `complete(node,
-emitted)`. Outputs: `grants()` and the `Routed` record of every (emit, edge) pair.
+emitted)`. Outputs: `grants()` and the (edge, FateRecord) of every (emit, edge) pair.
 Parameters: the scenario's Graph (cpsnav.graph).
 
 Semantics (issue 4, the same on every bus):
@@ -33,7 +33,6 @@ from channel.link import Link
 from channel.records import FateRecord
 from cpsnav.faults import CORRUPT, EdgeFaults, decide
 from cpsnav.graph import Graph
-from cpsnav.messages import Message
 from cpsnav.node import NS_PER_S, Delivery, Emit, step_time, step_times
 from cpsnav.runtime.inbound import corrupted_delivery
 
@@ -78,17 +77,6 @@ class Grant:
     node: str
     steps: list[int]
     deliveries: list[list[Delivery]]
-
-
-@dataclass(frozen=True, slots=True)
-class Routed:
-    """One (emit, edge) decision: the Link's fate record and the message it carried."""
-
-    edge: str
-    t_send_ns: int
-    seq: int
-    record: FateRecord
-    msg: Message
 
 
 @dataclass(frozen=True, slots=True)
@@ -192,8 +180,10 @@ class LockstepScheduler:
         st.busy = True
         return Grant(st.name, st.times[ks.start:ks.stop], inboxes)
 
-    def complete(self, node: str, emitted: list[tuple[int, Emit]]) -> list[Routed]:
-        """Route the emits of `node`'s granted steps (in step order) and mark it idle."""
+    def complete(self, node: str, emitted: list[tuple[int, Emit]]
+                 ) -> list[tuple[str, FateRecord]]:
+        """Route the emits of `node`'s granted steps (in step order) and mark it idle; the
+        (edge, fate record) of each (emit, edge) pair, in order."""
         st = self._nodes[node]
         if not st.busy:
             raise RuntimeError(f"complete({node!r}): the node has no grant in flight")
@@ -216,7 +206,7 @@ class LockstepScheduler:
             t_s = t_ns / NS_PER_S
             for r in routes:
                 for rec in decide(r.link, r.faults, t_s):
-                    routed.append(Routed(r.edge, t_ns, rec.seq, rec, emit.msg))
+                    routed.append((r.edge, rec))
                     if rec.fate != "delivered":
                         continue
                     if rec.state == CORRUPT and r.faults is not None:
