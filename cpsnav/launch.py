@@ -258,7 +258,8 @@ def _run_inproc(graph: Graph, factory, mode: str, recorder, line: StatusLine,
     from cpsnav.runtime.inproc import run_inproc
 
     try:
-        result = run_inproc(graph, factory, recorder, on_progress=lambda _t: line.update(),
+        progress = (lambda _t: line.update()) if line.enabled else None
+        result = run_inproc(graph, factory, recorder, on_progress=progress,
                             realtime=mode == "realtime")
     except Interrupted as e:
         return "aborted", str(e)

@@ -229,9 +229,17 @@ def _struct_for(cls: type) -> struct.Struct:
 
 
 _STRUCTS = {tag: _struct_for(cls) for tag, cls in TYPES.items()}
-_FIELDS = {tag: operator.attrgetter(*(f.name for f in fields(cls)))
-           for tag, cls in TYPES.items() if cls is not DepthFrame}  # each has 2+ fields
 _SHAPE = struct.Struct("<HH")
+
+
+def _packer(cls: type):
+    """The encoder of a message type without an array: tag and fields, one struct."""
+    pack, tag = _STRUCTS[cls.TAG].pack, cls.TAG
+    values = operator.attrgetter(*(f.name for f in fields(cls)))  # each has 2+ fields
+    return lambda msg: (pack(tag, *values(msg)),)
+
+
+_PACKERS = {cls: _packer(cls) for cls in TYPES.values() if cls is not DepthFrame}
 
 
 def max_bytes(cls: type, pixels: int) -> int:
@@ -243,13 +251,13 @@ def max_bytes(cls: type, pixels: int) -> int:
 def encoded_parts(msg: Message) -> tuple[bytes] | tuple[bytes, np.ndarray]:
     """`encode(msg)` as consecutive buffers, without copying a DepthFrame's array: the
     header, then the array (little-endian uint16, C order) that the caller must not modify."""
-    packer = _STRUCTS[msg.TAG]
-    if isinstance(msg, DepthFrame):
-        depth = np.ascontiguousarray(msg.depth_mm, dtype="<u2")
-        if depth.ndim != 2:
-            raise ValueError(f"depth_mm must be 2-D, got shape {depth.shape}")
-        return packer.pack(msg.TAG, msg.t) + _SHAPE.pack(*depth.shape), depth
-    return (packer.pack(msg.TAG, *_FIELDS[msg.TAG](msg)),)
+    pack = _PACKERS.get(type(msg))
+    if pack is not None:
+        return pack(msg)
+    depth = np.ascontiguousarray(msg.depth_mm, dtype="<u2")  # a DepthFrame
+    if depth.ndim != 2:
+        raise ValueError(f"depth_mm must be 2-D, got shape {depth.shape}")
+    return _STRUCTS[msg.TAG].pack(msg.TAG, msg.t) + _SHAPE.pack(*depth.shape), depth
 
 
 def encode(msg: Message) -> bytes:

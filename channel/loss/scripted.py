@@ -8,6 +8,8 @@ trace[seq % len] and "deliver" loses nothing (labels "replay", "past_end"). Only
 """
 
 import json
+import math
+from bisect import bisect_right
 from pathlib import Path
 
 import numpy as np
@@ -76,6 +78,7 @@ class Windows(LossModel):
         self.windows = [tuple(w) for w in merged]
         self._starts = np.array([w[0] for w in merged], dtype=np.float64)
         self._ends = np.array([w[1] for w in merged], dtype=np.float64)
+        self._decisions = (LossDecision(False, self.labels[0]), LossDecision(True, self.labels[1]))
 
     def _inside(self, t: np.ndarray) -> np.ndarray:
         if self._starts.size == 0:
@@ -84,9 +87,12 @@ class Windows(LossModel):
         return (idx >= 0) & (t < self._ends[np.maximum(idx, 0)])
 
     def decide(self, seq: int, t_send: float) -> LossDecision:
+        """`_inside` for one time, in plain floats (a call per message: numpy's per-call
+        cost was most of it)."""
         check_seq(seq)
-        lost = bool(self._inside(np.array([float(t_send)]))[0])
-        return LossDecision(lost, self.labels[lost])
+        t = float(t_send)
+        k = bisect_right(self.windows, (t, math.inf)) - 1  # the last window starting <= t
+        return self._decisions[k >= 0 and t < self.windows[k][1]]
 
     def decide_batch(self, seqs, t_send=None):
         seqs = check_seqs(seqs)

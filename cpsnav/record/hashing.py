@@ -69,7 +69,7 @@ class ContentHash:
         """Add an emit whose encoded payload is the concatenation of the buffers `parts`
         (bytes, or a C-contiguous array that nobody modifies any more)."""
         if len(parts) == 1 and len(parts[0]) < BIG_PAYLOAD:
-            self._emits.append((t_ns, node, port, seq, _digest(parts)))
+            self._emits.append((t_ns, node, port, seq, hashlib.sha256(parts[0]).hexdigest()))
             return
         if self._worker is None:
             self._worker = threading.Thread(target=self._work, name="content-hash", daemon=True)

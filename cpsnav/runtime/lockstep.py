@@ -205,11 +205,12 @@ class LockstepScheduler:
                 continue
             t_s = t_ns / NS_PER_S
             for r in routes:
-                for rec in decide(r.link, r.faults, t_s):
+                faulty = r.faults is not None
+                for rec in decide(r.link, r.faults, t_s) if faulty else (r.link.send(t_s),):
                     routed.append((r.edge, rec))
                     if rec.fate != "delivered":
                         continue
-                    if rec.state == CORRUPT and r.faults is not None:
+                    if faulty and rec.state == CORRUPT:
                         bits = r.faults.corrupt_bits(t_ns)
                         corrupted_delivery(emit.msg, bits, self.seed, r.edge, rec.seq)
                         self.rejected[r.edge] = self.rejected.get(r.edge, 0) + 1
