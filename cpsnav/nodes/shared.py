@@ -2,8 +2,9 @@
 is build(*args), built once for equal args and handed to the next callers.
 
 A depth camera's set-up (its per-pixel geometry, about 7 ms) and the guidance's (its floor
-bounds, about 4 ms) depend on the scenario's sections only, but every run paid them, twice for the camera (the sensor and the guidance node each build one): a
-sweep's child runs hundreds of runs with one mount. Only objects that keep no state between
+bounds, about 4 ms) depend on the scenario's sections only, but every run paid them, twice
+for the camera (the sensor and the guidance node each build one): a sweep's child runs
+hundreds of runs with one mount. Only objects that keep no state between
 frames are shared: a DepthCamera restores its scratch buffer at the end of every render and
 its memos are functions of their inputs; a Guidance is not written after its construction
 (tests/test_shared_setup.py checks that shared ones give what fresh ones do). Per thread,
