@@ -31,6 +31,11 @@ SWEEP = {
 EFFICIENCY_TARGET, OVERHEAD_TARGET = 0.85, 0.10
 
 
+def _wall_times(out: Path, name: str) -> float:
+    """The sum of `wall_time_s` over the runs' `name` files (summaries or task outcomes)."""
+    return sum(json.loads(p.read_text())["wall_time_s"] for p in out.glob(f"runs/*/{name}"))
+
+
 def one_sweep(tmp: Path, workers: int, name: str) -> tuple[float, float, float]:
     """(runs per minute, overhead, its share inside the tasks) of the sweep with `workers`
     workers in a fresh folder."""
@@ -42,10 +47,7 @@ def one_sweep(tmp: Path, workers: int, name: str) -> tuple[float, float, float]:
     path.write_text(yaml.safe_dump(SWEEP))
     out = tmp / name
     result = run_sweep(path, out, workers=workers, progress=False)
-    runs_s = sum(json.loads(p.read_text())["wall_time_s"]
-                 for p in out.glob("runs/*/summary.json"))
-    tasks_s = sum(json.loads(p.read_text())["wall_time_s"]
-                  for p in out.glob("runs/*/outcome.json"))
+    runs_s, tasks_s = (_wall_times(out, name) for name in ("summary.json", "outcome.json"))
     return (60.0 * result.ran / result.wall_time_s, result.wall_time_s / (runs_s / workers) - 1.0,
             (tasks_s - runs_s) / runs_s)
 

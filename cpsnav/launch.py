@@ -205,7 +205,7 @@ def _record(config: ScenarioConfig, graph: Graph, factory, out_dir: Path, run_id
     SIGINT and SIGTERM (installed by the caller) are held from the shutdown on. `routed`:
     a run over several hosts (cpsnav.runtime.zenoh_run.Routed)."""
     meta = {"transport": config.run.transport, "mode": config.run.mode, "run_id": run_id}
-    config_path = out_dir / "config.json"  # every run's: `cpsnav verify DIR` replays it
+    config_path = out_dir / rundir.CONFIG_NAME  # every run's: `cpsnav verify DIR` replays it
     write_bytes_atomic(config_path, config.model_dump_json(by_alias=True, indent=2).encode())
     if config.run.transport == "inproc":
         recorder = Recorder(out_dir, config, meta, live_port)

@@ -53,9 +53,19 @@ def step_times(rate_hz: float, end_ns: int) -> list[int]:
     return [t for t in (step_time(rate_hz, k) for k in range(n)) if t <= end_ns]
 
 
+def next_step_time(rate_hz: float, t_ns: int) -> int:
+    """The time of the first step after t_ns of a node at `rate_hz`."""
+    k = max(0, int(t_ns * rate_hz / NS_PER_S))  # within a step or so of the answer
+    while k > 0 and step_time(rate_hz, k - 1) > t_ns:
+        k -= 1
+    while step_time(rate_hz, k) <= t_ns:
+        k += 1
+    return step_time(rate_hz, k)
+
+
 def final_progress(rate_hz: float, end_ns: int) -> int:
     """The time of the first step after end_ns: the progress of a node that has finished."""
-    return step_time(rate_hz, len(step_times(rate_hz, end_ns)))
+    return next_step_time(rate_hz, end_ns)
 
 
 def seconds(t_ns: int) -> float:

@@ -20,9 +20,9 @@ from cpsnav.config import ScenarioConfig, validate_scenario
 from cpsnav.errors import ConfigError
 from cpsnav.record.divergence import RunDiff, compare_runs
 from cpsnav.record.read import read_run
-from cpsnav.record.recorder import MCAP_NAME, RUN_METADATA, SUMMARY_NAME
+from cpsnav.record.recorder import RUN_METADATA
 from cpsnav.record.run_summary import Summary
-from cpsnav.rundir import CONFIG_NAME
+from cpsnav.rundir import CONFIG_NAME, MCAP_NAME, SUMMARY_NAME
 from cpsnav.versions import versions
 
 VERIFY_DIR = "verify"

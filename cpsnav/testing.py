@@ -85,8 +85,9 @@ def _config_of(summary: Summary) -> ScenarioConfig | None:
     """The run's ScenarioConfig from its config.json, or None when there is none."""
     from cpsnav.config import validate_scenario
     from cpsnav.configbase import read_mapping
+    from cpsnav.rundir import CONFIG_NAME
 
-    path = summary.out_dir / "config.json" if summary.out_dir is not None else None
+    path = summary.out_dir / CONFIG_NAME if summary.out_dir is not None else None
     if path is None or not path.is_file():
         return None
     return validate_scenario(str(path), read_mapping(path))

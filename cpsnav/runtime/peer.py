@@ -27,20 +27,10 @@ from cpsnav.errors import Rejected
 from cpsnav.faults import CORRUPT, EdgeFaults, decide
 from cpsnav.graph import Graph
 from cpsnav.messages import Message
-from cpsnav.node import NS_PER_S, Delivery, final_progress, step_time
+from cpsnav.node import NS_PER_S, Delivery, final_progress, next_step_time
 from cpsnav.runtime import wire
 from cpsnav.runtime.inbound import check_crc, reject_corrupted
 from cpsnav.runtime.lockstep import StepInboxes
-
-
-def next_step(rate_hz: float, t_ns: int) -> int:
-    """The time of the first step after t_ns of a node at `rate_hz`."""
-    k = max(0, int(t_ns * rate_hz / NS_PER_S))  # within a step or so of the answer
-    while k > 0 and step_time(rate_hz, k - 1) > t_ns:
-        k -= 1
-    while step_time(rate_hz, k) <= t_ns:
-        k += 1
-    return step_time(rate_hz, k)
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,7 +94,7 @@ class PeerSchedule:
         that reads batches run a step it could not run before: one at a time t with
         since_ns < t <= progress_ns, within the run (cpsnav.runtime.outbox)."""
         until = min(progress_ns, self.end_ns)
-        return any(next_step(rate, since_ns) <= until for rate in self._reader_rates)
+        return any(next_step_time(rate, since_ns) <= until for rate in self._reader_rates)
 
     def runnable(self) -> list[tuple[int, list[Delivery]]]:
         """The steps (time, inbox) to run now, in order; marks them run."""

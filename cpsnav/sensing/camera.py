@@ -37,6 +37,7 @@ A camera reuses scratch buffers (the cast's, the per-bin s): one instance must n
 from two threads at once.
 """
 
+import functools
 import importlib
 import math
 from collections.abc import Sequence
@@ -228,6 +229,7 @@ def from_millimetres(depth_mm: np.ndarray) -> np.ndarray:
     return depth_mm.astype(np.float32) * np.float32(1.0 / MM_PER_M)
 
 
+@functools.cache
 def _compiled():
     """The compiled modules (kernel.py, layout.py; raycast_kernel.py comes with the first
     FootprintSet), imported at the first render: numba is loaded only by a process that
