@@ -67,7 +67,7 @@ def run_node(config: ScenarioConfig, name: str, connect: str, prefix: str, mode:
     try:
         return serve(graph, name, node, connect, prefix, mode,
                      config.sensor.width * config.sensor.height, digest(config), probe, auth,
-                     router, insecure, certs)
+                     router, insecure, certs, config.recording)
     except MessageError as e:
         log.error("%s: malformed message on the bus: %s", name, e)
         return 1

@@ -275,11 +275,12 @@ def print_overhead(best: dict, runs: dict) -> None:
 
 def print_processes(best: dict) -> None:
     """Per process: CPU seconds, step seconds, peak RSS."""
-    for kind in (("inproc", "full"), ("zenoh", "full")):
+    for kind in (("inproc", "full"), ("zenoh", "full"), ("zenoh", "none")):
         s = best[kind]
         usage, steps = s["process_usage"], s["step_time_s"]
         total = sum(u["cpu_s"] for u in usage.values())
-        print(f"  processes of the {kind[0]} run, recorded (CPU {total:.2f} s in all, "
+        recorded = "recorded" if kind[1] == "full" else "recording off"
+        print(f"  processes of the {kind[0]} run, {recorded} (CPU {total:.2f} s in all, "
               f"wall {s['wall_time_s']:.2f} s):")
         for name, u in usage.items():
             step = f", steps {steps[name]:5.2f} s" if name in steps else (

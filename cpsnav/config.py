@@ -377,6 +377,11 @@ class RecordingConfig(Strict):
     depth_scale: Annotated[float, Field(gt=0, le=1)] = 0.5
     flush_s: PositiveFloat = 1.0
 
+    def keeps_frame(self, seq: int) -> bool:
+        """True if run.mcap keeps the depth frame `seq` of a stream (mode full: every
+        depth_every_n-th); any other frame is hashed, never written."""
+        return self.mode == "full" and seq % self.depth_every_n == 0
+
 
 class DeploymentConfig(Strict):
     """Where a run over several hosts runs (README, "Deploying on several machines"): the

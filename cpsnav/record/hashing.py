@@ -77,6 +77,10 @@ class ContentHash:
         self._queue.put(parts)
         self._waiting.append((t_ns, node, port, seq))
 
+    def add_digest(self, t_ns: int, node: str, port: str, seq: int, digest: str) -> None:
+        """Add an emit by the sha256 hex `digest` of its encoded payload (taken elsewhere)."""
+        self._emits.append((t_ns, node, port, seq, digest))
+
     def add_fate(self, record: FateRecord) -> str:
         """Add `record`; return its canonical JSON text (sorted keys, compact)."""
         text = fate_text(record)

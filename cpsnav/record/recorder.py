@@ -1,7 +1,8 @@
 """The recorder: the Sink both buses report to (cpsnav.runtime.sink.Sink).
 
 State: the open DIR/run.mcap, the content hash, the summary builder, per-topic counters.
-Inputs: every emit (node, port, t_ns, seq, msg, payload) and every edge decision.
+Inputs: every emit (node, port, t_ns, seq, msg, payload; or a depth frame that run.mcap does not
+keep by the digest of its payload, `on_digest`) and every edge decision.
 Outputs: DIR/run.mcap (all topics, fates, monitor signals, the scene, run metadata; log time =
 simulated time), DIR/summary.json at `finish`, `content_hash`, `status()`.
 Parameters: config.recording (mode, depth_every_n, depth_scale, flush_s). With mode `summary`
@@ -89,7 +90,8 @@ class Recorder:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.config = config
         rec = config.recording
-        self._every_n, self._scale, self._flush_s = rec.depth_every_n, rec.depth_scale, rec.flush_s
+        self._keeps_frame, self._scale = rec.keeps_frame, rec.depth_scale
+        self._flush_s = rec.flush_s
         self._lock = threading.Lock()
         self._hash = ContentHash()
         self._summary = SummaryBuilder()
@@ -149,6 +151,19 @@ class Recorder:
             self._summary.add_emit(t_ns, msg)
             if self._out is not None:
                 self._record(node, port, t_ns, seq, msg)
+                self._record_faults(t_ns)
+                self._maybe_flush()
+
+    def on_digest(self, node: str, port: str, t_ns: int, seq: int, digest: str) -> None:
+        """An emit known only by the sha256 hex `digest` of its payload: a depth frame that
+        run.mcap does not keep (RecordingConfig.keeps_frame), which the content hash takes as
+        it is and the summary only by its time (ours: the Zenoh bulks carry such a frame so,
+        cpsnav.runtime.outbox)."""
+        with self._lock:
+            self._check_open()
+            self._hash.add_digest(t_ns, node, port, seq, digest)
+            self._summary.add_time(t_ns)
+            if self._out is not None:
                 self._record_faults(t_ns)
                 self._maybe_flush()
 
@@ -219,7 +234,7 @@ class Recorder:
 
     def _record(self, node: str, port: str, t_ns: int, seq: int, msg: Message) -> None:
         if isinstance(msg, DepthFrame):
-            if seq % self._every_n:
+            if not self._keeps_frame(seq):
                 return
             depth = mcap_out.scaled_depth(msg.depth_mm, self._scale)
             data = mcap_out.raw_image(t_ns, depth)

@@ -9,8 +9,10 @@ the recording live to Foxglove, cpsnav.record.live):
   in batches down the process's stdin (pickle protocol 5, payloads as out-of-band buffers,
   so a depth frame is written once, never re-encoded);
 - lockstep: after `attach_bus(connect, prefix)` the process subscribes to the agents'
-  bulk batches itself (`<prefix>/out/*/bulk`, cpsnav.runtime.wire), records their emits and
-  fates, follows every node's progress, and says when every node has run its last step;
+  bulk batches itself (`<prefix>/out/*/bulk`, cpsnav.runtime.wire), records their emits (a
+  depth frame it does not write comes as its digest, cpsnav.runtime.outbox; one it writes
+  must come in full) and fates, follows every node's progress, and says when every node has
+  run its last step;
   on `stop` (an interrupt) it picks the stop time T (its reply `stop_ns`), records no emit
   after T (counted: the summary's emits_after_stop) and says `finished` once every node
   has run its steps up to T.
@@ -41,15 +43,16 @@ from typing import Any
 from channel.records import FateRecord
 from cpsnav.errors import MessageError, RecorderFailure, Rejected
 from cpsnav.graph import end_ns
-from cpsnav.messages import Message, decode, encode
+from cpsnav.messages import DepthFrame, Message, decode, encode
 from cpsnav.node import final_progress
 from cpsnav.runtime import inbound, wire
+from cpsnav.runtime.digests import RECORDING_NICE
 from cpsnav.runtime.inbound import Drops
 from cpsnav.runtime.procs import CHILD_ENV, describe_exit
-from cpsnav.runtime.stats import process_usage
+from cpsnav.runtime.stats import cpu_s, process_usage
 
 STATUS_EVERY_S = 0.25
-NICE = 5  # the process's niceness increment: recording yields to the simulation
+NICE = RECORDING_NICE  # the process's niceness increment: recording yields to the simulation
 BATCH = 256  # queued calls per write at most
 _HEAD = struct.Struct("<II")  # pickle length, number of out-of-band buffers
 _FINISH_TIMEOUT_S = 120.0
@@ -277,6 +280,8 @@ class _BusFeed:
         from cpsnav.nodes import resolve_graph
 
         graph = resolve_graph(config)
+        self.keeps_frame = config.recording.keeps_frame
+        self.outputs = {n: node.spec.outputs for n, node in graph.nodes.items()}
         self.edge_names = [e.label for e in config.graph.edges]
         self.end_ns = end_ns(config)
         self.progress = dict.fromkeys(config.graph.nodes, 0)
@@ -286,6 +291,7 @@ class _BusFeed:
         self.stop_ns: int | None = None  # an interrupt: the run ends at this step time
         self.after_stop = 0  # emits after stop_ns, not recorded
         self.reported = False
+        self.cpu_start: float | None = None  # CPU seconds at the first bulk: the run's start
         self.session = zenoh.open(join_config(connect, auth, router, insecure, certs))
         self._sub = subscribe_queue(self.session, wire.out_key(prefix, "*", "bulk"),
                                     lambda received: queue_.put(("sample", received)))
@@ -293,6 +299,8 @@ class _BusFeed:
 
     def take(self, received: tuple[str, bytes, bytes, int]) -> None:
         key, att, payload, _ = received
+        if self.cpu_start is None:
+            self.cpu_start = cpu_s()
         node = wire.split_key(key)[0]
         try:
             head = inbound.envelope(att, (wire.BatchHeader,))
@@ -305,7 +313,11 @@ class _BusFeed:
             if item.t_ns > stop:
                 self.after_stop += 1
                 continue
-            _record_emit(self.recorder, self.out, node, item.port, item.t_ns, item.seq, data)
+            if item.digest:
+                self.recorder.on_digest(node, item.port, item.t_ns, item.seq, data.hex())
+            else:
+                _record_emit(self.recorder, self.out, node, item.port, item.t_ns, item.seq,
+                             data)
         for f in head.fates:
             if head.emits[f.emit].t_ns > stop:
                 continue
@@ -344,6 +356,10 @@ class _BusFeed:
             raise Rejected("progress", f"{head.progress} ns outside [{last}, {final}]")
         if any(not last <= i.t_ns < head.progress for i in head.emits):
             raise Rejected("time", f"an emit outside [{last}, {head.progress}) ns")
+        outputs = self.outputs[node]
+        if any(i.digest and (outputs.get(i.port) is not DepthFrame or self.keeps_frame(i.seq))
+               for i in head.emits):
+            raise Rejected("envelope", "a digest where the recorder writes the message")
         try:
             chunks = wire.split_payload(payload, head.emits)
         except MessageError as e:
@@ -402,9 +418,12 @@ def serve(recorder, config, meta: dict[str, Any], inp, out) -> int:
                     _reply(out, {"flushed": call[1], "status": recorder.status()})
                 elif kind == "finish":
                     _, status, error, timing = call
+                    usage = process_usage()
+                    if bus is not None and bus.cpu_start is not None:
+                        usage["cpu_run_s"] = usage["cpu_s"] - bus.cpu_start
                     timing = {**timing, "recorder_cpu_s": time.process_time(),
                               "process_usage": {**timing.get("process_usage", {}),
-                                                "recorder": process_usage()}}
+                                                "recorder": usage}}
                     if bus is not None and bus.stop_ns is not None:
                         timing["emits_after_stop"] = bus.after_stop
                     if bus is not None and bus.drops.counts:

@@ -88,6 +88,10 @@ class SummaryBuilder:
     failed: dict[str, set[float]] = field(default_factory=lambda: {c: set() for c in CHECKS})
     first_fail_s: float | None = None
 
+    def add_time(self, t_ns: int) -> None:
+        """An emit at t_ns of a message the summary does not read (a depth frame)."""
+        self.t_max_ns = max(self.t_max_ns, t_ns)
+
     def add_emit(self, t_ns: int, msg: Message) -> None:
         self.t_max_ns = max(self.t_max_ns, t_ns)
         if isinstance(msg, Truth):

@@ -49,6 +49,7 @@ from time import perf_counter
 import numpy as np
 import zenoh
 
+from cpsnav.config import RecordingConfig
 from cpsnav.errors import MessageError, ProtocolError, Rejected
 from cpsnav.faults import crc, missed_steps
 from cpsnav.graph import Graph
@@ -174,11 +175,20 @@ class Agent:
 
     # --- lockstep ------------------------------------------------------------------------
 
-    def run_lockstep(self, sched: PeerSchedule) -> None:
+    def run_lockstep(self, sched: PeerSchedule, recording: RecordingConfig | None = None
+                     ) -> None:
+        """Run the node's steps (`recording`: the run's, which says what its bulks may
+        carry as digests, cpsnav.runtime.outbox; None: none)."""
+        outbox = Outbox(sched, self.spec.outputs, recording)
+        try:
+            self._lockstep(sched, outbox)
+        finally:
+            outbox.close()
+
+    def _lockstep(self, sched: PeerSchedule, outbox: Outbox) -> None:
         hops: dict[str, list[int]] = {up: [] for up in sched.progress}
         busy = 0
         cpu_start = cpu_s()
-        outbox = Outbox(sched)
         started = False  # upstream batches may come before the start: they are kept
         while not self.stop.is_set() and not sched.finished:
             steps = sched.runnable() if started else []
@@ -359,12 +369,15 @@ class Agent:
 
 def serve(graph: Graph, name: str, node: Node, connect: str, prefix: str, mode: str,
           pixels: int, digest: str, probe: bool = False, auth: Path | None = None,
-          router: bool = False, insecure: bool = False, certs: Path | None = None) -> int:
+          router: bool = False, insecure: bool = False, certs: Path | None = None,
+          recording: RecordingConfig | None = None) -> int:
     """Bind node `name` of `graph` to the bus at `connect` under `prefix`; run until
     stopped. `pixels`: the size of the scenario's depth images (the bound of a frame).
     `auth`: the run's credentials file; `router`: `connect` is the run's router
     (cpsnav.zenoh_session.join_config), with `certs` by mutual TLS as `name`; `digest`:
-    the scenario's (cpsnav.config.digest), said by a token before the agent's `alive` one."""
+    the scenario's (cpsnav.config.digest), said by a token before the agent's `alive` one;
+    `recording`: the scenario's (what the recorder writes: its bulks carry the rest of the
+    depth frames as digests; None: every frame in full)."""
     session = zenoh.open(join_config(connect, auth, router, insecure, certs, name))
     agent = None
     config_token = session.liveliness().declare_token(wire.config_key(prefix, name, digest))
@@ -381,7 +394,7 @@ def serve(graph: Graph, name: str, node: Node, connect: str, prefix: str, mode: 
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
         if sched is not None:
-            agent.run_lockstep(sched)
+            agent.run_lockstep(sched, recording)
         else:
             agent.run_realtime(graph.end_ns)
     finally:

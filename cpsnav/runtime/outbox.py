@@ -11,9 +11,20 @@ than the Python around it), so a node publishes only what someone can use now:
 - a bulk every BULK_NS of sim time, when it holds BULK_BYTES of messages, and at the end.
 What is published, merged or not, is the same emits and fates in the same order, so the
 receivers' inboxes and the recording never depend on it; only when samples go out does.
+A depth frame that the recorder does not write (RecordingConfig.keeps_frame) and no node
+reads from the bulks goes in the bulk as the sha256 digest of its bytes (ours; wire.Item
+`digest`), taken on a worker thread (cpsnav.runtime.digests): the content hash needs no more
+of it, and the frame is then neither copied into the bulk nor out of it, nor does it fill
+bulks (issue 15: the recorder process's CPU). The batches always carry the frames.
 """
 
+from collections.abc import Mapping
+from concurrent.futures import Future
+
+from cpsnav.config import RecordingConfig
+from cpsnav.messages import DepthFrame
 from cpsnav.runtime import wire
+from cpsnav.runtime.digests import Digests
 from cpsnav.runtime.peer import PeerSchedule
 
 BULK_NS = 500_000_000  # sim time between two bulks of a node (and its last one at the end)
@@ -54,12 +65,20 @@ class Pending:
 
 
 class Outbox:
-    """The batch and bulk streams of the node `sched` schedules."""
+    """The batch and bulk streams of the node `sched` schedules; with its `outputs` (port ->
+    message type) and the run's `recording`, the depth frames that go in the bulks as their
+    digests. `close()` when done."""
 
-    def __init__(self, sched: PeerSchedule):
+    def __init__(self, sched: PeerSchedule, outputs: Mapping[str, type] | None = None,
+                 recording: RecordingConfig | None = None):
         self.sched = sched
         self.batch = Pending() if sched.publishes_batches else None
         self.bulk = Pending()
+        self._frames = frozenset() if recording is None else frozenset(
+            port for port, cls in (outputs or {}).items()
+            if cls is DepthFrame and port not in sched.bulk_read_ports)
+        self._keeps_frame = None if recording is None else recording.keeps_frame
+        self._digests = Digests()
 
     def add(self, items: list[wire.Item], chunks: list[bytes],
             fates: list[wire.FateItem]) -> list[tuple[str, Taken]]:
@@ -71,15 +90,44 @@ class Outbox:
             self.batch.add(items, chunks, fates)
             if done or sched.unblocks(self.batch.since, progress):
                 out.append(("batch", self.batch.take(progress)))
+        if self._frames:
+            items, chunks = self._stand_ins(items, chunks)
         self.bulk.add(items, chunks, fates)
         if done or progress - self.bulk.since >= BULK_NS or self.bulk.bytes >= BULK_BYTES:
-            out.append(("bulk", self.bulk.take(progress)))
+            out.append(("bulk", self._resolved(self.bulk.take(progress))))
         return out
 
     def rest(self) -> list[tuple[str, Taken]]:
         """At the end (a stop time already passed, so no step ran to say it): what neither
         stream has published up to the progress yet."""
         progress = self.sched.progress_ns
-        return [(stream, p.take(progress)) for stream, p in (("batch", self.batch),
-                                                             ("bulk", self.bulk))
+        return [(stream, self._resolved(p.take(progress)))
+                for stream, p in (("batch", self.batch), ("bulk", self.bulk))
                 if p is not None and p.since != progress]
+
+    def close(self) -> None:
+        self._digests.close()
+
+    def _stand_ins(self, items: list[wire.Item], chunks: list[bytes]
+                   ) -> tuple[list[wire.Item], list[bytes | Future]]:
+        """The bulk's share of a run of steps: each frame the recorder does not write as
+        the digest of its bytes, to come."""
+        frames, keeps = self._frames, self._keeps_frame
+        if not any(i.port in frames and not keeps(i.seq) for i in items):
+            return items, chunks
+        out_items, out_chunks = [], []
+        for item, chunk in zip(items, chunks, strict=True):
+            if item.port in frames and not keeps(item.seq):
+                item = item._replace(length=wire.DIGEST_BYTES, digest=True)
+                chunk = self._digests.submit(chunk)
+            out_items.append(item)
+            out_chunks.append(chunk)
+        return out_items, out_chunks
+
+    @staticmethod
+    def _resolved(taken: Taken) -> Taken:
+        """`taken` with every digest to come in (waiting for it)."""
+        chunks, items, fates = taken
+        if any(i.digest for i in items):
+            chunks = [c.result() if isinstance(c, Future) else c for c in chunks]
+        return chunks, items, fates

@@ -63,6 +63,8 @@ class PeerSchedule:
         # reads its upstream nodes' bulk stream (the recorder's), the others their batches.
         self.stream = "bulk" if node in sinks or not self.downstream else "batch"
         self.publishes_batches = any(d not in sinks for d in self.downstream)
+        self.bulk_read_ports = frozenset(e.src_port for e in edges
+                                         if e.src_node == node and e.dst_node in sinks)
         self._reader_rates = sorted({graph.nodes[d].rate_hz for d in self.downstream
                                      if d not in sinks})
         links, faults = graph.links(), graph.edge_faults()
@@ -164,6 +166,9 @@ class PeerSchedule:
             if (f.emit >= len(head.emits) or f.edge >= len(self.edge_from)
                     or self.edge_from[f.edge] != (src, head.emits[f.emit].port)):
                 raise Rejected("sender", f"a fate on edge {f.edge}, emit {f.emit}")
+            if f.edge in self.inputs and head.emits[f.emit].digest:
+                raise Rejected("envelope", f"a digest where a message to this node is due "
+                                           f"(edge {f.edge}, emit {f.emit})")
             if f.fate == "delivered" and not (f.t_deliver is not None and math.isfinite(
                     f.t_deliver) and f.t_deliver >= f.t_send):
                 raise Rejected("time", f"delivered at {f.t_deliver}, sent at {f.t_send} s")

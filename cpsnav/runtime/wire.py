@@ -41,18 +41,23 @@ BATCH, EMIT, STOP, START, REPORT = range(1, 6)
 
 class Item(NamedTuple):
     """One emit in a batch: port, the time of the step that emitted it, its seq (per (node,
-    port)), its byte length in the batch payload and the CRC-32 of those bytes (the
-    receiver's check against corruption, cpsnav.runtime.inbound). (Named tuples: thousands
-    per run are built and re-pointed, several times cheaper than frozen dataclasses.)"""
+    port)), its byte length in the batch payload and the CRC-32 of the message's bytes (the
+    receiver's check against corruption, cpsnav.runtime.inbound). `digest`: the payload holds
+    the message's sha256 digest (DIGEST_BYTES) instead of the message, which is all the
+    content hash needs of it (ours: a bulk's depth frame the recorder does not write,
+    cpsnav.runtime.outbox); its crc is still the message's. (Named tuples: thousands per run
+    are built and re-pointed, several times cheaper than frozen dataclasses.)"""
 
     port: str
     t_ns: int
     seq: int
     length: int
     crc: int
+    digest: bool = False
 
 
-_ITEM = struct.Struct("<BqqII")  # port: its position in the batch's port table
+DIGEST_BYTES = 32  # a sha256 digest
+_ITEM = struct.Struct("<BBqqII")  # port: its position in the batch's port table; digest flag
 
 
 def _pack_items(items: list[Item]) -> bytes:
@@ -60,7 +65,7 @@ def _pack_items(items: list[Item]) -> bytes:
     ports = list(dict.fromkeys(i.port for i in items))
     ids = {port: k for k, port in enumerate(ports)}
     table = bytes([len(ports)]) + b"".join(bytes([len(p)]) + p.encode() for p in ports)
-    return table + b"".join(_ITEM.pack(ids[i.port], i.t_ns, i.seq, i.length, i.crc)
+    return table + b"".join(_ITEM.pack(ids[i.port], i.digest, i.t_ns, i.seq, i.length, i.crc)
                             for i in items)
 
 
@@ -77,10 +82,12 @@ def _unpack_items(data: bytes, offset: int, n: int) -> tuple[list[Item], int]:
     if len(data) < end:
         raise MessageError(f"envelope of {len(data)} bytes for {n} items at offset {offset}")
     items = []
-    for port, t_ns, seq, length, crc in _ITEM.iter_unpack(data[offset:end]):
+    for port, digest, t_ns, seq, length, crc in _ITEM.iter_unpack(data[offset:end]):
         if port >= len(ports):
             raise MessageError(f"unknown port id {port}")
-        items.append(Item(ports[port], t_ns, seq, length, crc))
+        if digest > 1 or digest and length != DIGEST_BYTES:
+            raise MessageError(f"digest flag {digest} on an item of {length} bytes")
+        items.append(Item(ports[port], t_ns, seq, length, crc, bool(digest)))
     return items, end
 
 
