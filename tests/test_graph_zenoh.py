@@ -73,6 +73,13 @@ def test_envelopes_round_trip_and_reject_garbage():
             wire.unpack(bad)
     with pytest.raises(MessageError):
         wire.split_payload(b"abcd", items)
+    digest = wire.Item("frame", 66_666_667, 8, wire.DIGEST_BYTES, 3, digest=True)
+    assert wire.unpack(wire.BatchHeader(1, 2, [*items, digest], []).pack()).emits[2] == digest
+    plain = wire.BatchHeader(1, 2, items, []).pack()
+    at = len(plain) - wire._ITEM.size + 1  # the digest flag of the last item (0 bytes long)
+    for flag in (b"\x02", b"\x01"):  # no such flag; a digest that is no digest's length
+        with pytest.raises(MessageError, match="digest flag"):
+            wire.unpack(plain[:at] + flag + plain[at + 1:])
 
 
 @pytest.fixture(scope="module")

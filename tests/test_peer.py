@@ -2,6 +2,7 @@
 exchange batches and bulks in random orders, published as the agents publish them, give the
 central scheduler's content, step inboxes included; misuse is an error."""
 
+import hashlib
 from collections import deque
 
 import numpy as np
@@ -10,6 +11,7 @@ from test_lockstep import drive, fake_nodes, lossy_config
 
 from channel.records import FateRecord
 from cpsnav import messages as m
+from cpsnav.config import ScenarioConfig
 from cpsnav.errors import Rejected
 from cpsnav.faults import crc
 from cpsnav.nodes import resolve_graph
@@ -194,3 +196,68 @@ def test_a_bulk_goes_out_once_it_holds_bulk_bytes():
                                                  [frame], [])])
     assert streams == [["batch"], ["batch"], ["batch", "bulk"], ["batch"], ["batch"],
                        ["batch", "bulk"], ["batch"]]  # the frames at 0, 33, ... 200 ms
+
+
+def _sensor_bulks(config, frames: int) -> list[tuple[list, list]]:
+    """The sensor's outbox (with the run's recording) fed `frames` distinct frames, a step
+    each: the (chunks, emits) of every bulk it publishes (digests resolved), batches checked
+    to carry the frames themselves."""
+    graph = resolve_graph(config)
+    sched = PeerSchedule(graph, "sensor", max_batch=1)
+    outbox = Outbox(sched, graph.nodes["sensor"].spec.outputs, config.recording)
+    sched.receive("plant", wire.BatchHeader(sched.end_ns + 1, 0, [], []), [], _read)
+    bulks = []
+    try:
+        for seq in range(frames):
+            (t, _), = sched.runnable()
+            data = bytes([seq]) * 1000
+            item = wire.Item("frame", t, seq, len(data), crc(data))
+            for stream, (chunks, emits, _) in outbox.add([item], [data], sched.route([item])):
+                if stream == "batch":
+                    assert chunks == [data] and emits == [item]
+                else:
+                    bulks.append((chunks, emits))
+        bulks += [(c, e) for s, (c, e, _) in outbox.rest() if s == "bulk"]
+    finally:
+        outbox.close()
+    return bulks
+
+
+@pytest.mark.parametrize("mode", ["full", "none"])
+def test_a_bulk_carries_the_frames_the_recorder_does_not_write_as_their_digests(mode):
+    data = lossy_config(1.0).model_dump(by_alias=True)
+    data["recording"].update(mode=mode, depth_every_n=3)
+    config = ScenarioConfig.model_validate(data)
+    chunks, emits = (sum(parts, []) for parts in zip(*_sensor_bulks(config, 20), strict=True))
+    assert [i.seq for i in emits] == list(range(20))
+    kept = [i.seq for i in emits if not i.digest]
+    assert kept == ([0, 3, 6, 9, 12, 15, 18] if mode == "full" else [])
+    for item, chunk in zip(emits, chunks, strict=True):
+        data = bytes([item.seq]) * 1000
+        assert item.crc == crc(data)  # the message's, digest or not
+        if item.digest:
+            assert item.length == wire.DIGEST_BYTES and chunk == hashlib.sha256(data).digest()
+        else:
+            assert item.length == len(data) and chunk == data
+
+
+def test_frames_a_node_reads_from_the_bulks_go_in_full():
+    data = lossy_config(1.0).model_dump(by_alias=True)
+    data["recording"]["mode"] = "none"
+    # the guidance feeds nothing: a sink, it reads the sensor's bulks
+    data["graph"]["edges"] = [e for e in data["graph"]["edges"]
+                              if not e["from"].startswith("guidance.")]
+    config = ScenarioConfig.model_validate(data)
+    assert PeerSchedule(resolve_graph(config), "sensor").bulk_read_ports == {"frame"}
+    emits = [i for _, e in _sensor_bulks(config, 5) for i in e]
+    assert len(emits) == 5 and not any(i.digest for i in emits)
+
+
+def test_a_node_refuses_a_digest_where_a_message_to_it_is_due():
+    guidance = PeerSchedule(resolve_graph(lossy_config(0.3)), "guidance")
+    item = wire.Item("frame", 0, 0, wire.DIGEST_BYTES, 0, digest=True)
+    head = wire.BatchHeader(33_333_333, 0, [item], [
+        wire.FateItem(1, 0, 0, 0.0, "delivered", "ideal", 0.02)])
+    with pytest.raises(Rejected, match="envelope: a digest where a message"):
+        guidance.receive("sensor", head, [bytes(wire.DIGEST_BYTES)], _read)
+    assert guidance.progress["sensor"] == 0

@@ -1,6 +1,7 @@
 """The recorder process: batches across a pipe, the same recording as in-process, an input
 that ends early, a malformed message, lockstep batches from the bus."""
 
+import hashlib
 import io
 import json
 import os
@@ -14,7 +15,10 @@ from channel.records import FateRecord
 from cpsnav import messages as m
 from cpsnav.launch import RECORDER_COMMAND
 from cpsnav.messages import DepthFrame, encode
+from cpsnav.node import step_time
+from cpsnav.nodes import resolve_graph
 from cpsnav.record import Recorder
+from cpsnav.record.read import read_run
 from cpsnav.record.recorder_process import (
     RecorderProcess,
     read_batch,
@@ -143,3 +147,44 @@ def test_bulks_from_the_bus_are_recorded_and_a_bad_one_is_dropped_and_counted(tm
         summary = remote.finish("aborted", "test", TIMING)
     assert summary["links"][cfg.graph.edges[0].label]["delivered"] == 2
     assert summary["malformed_dropped"] == {"recorder": {"out/plant/bulk": {"time": 1}}}
+
+
+def test_a_frame_the_recording_does_not_keep_may_come_as_its_digest(tmp_path):
+    cfg = config()  # every 6th frame kept
+    rate = resolve_graph(cfg).nodes["sensor"].rate_hz
+    times = [step_time(rate, k) for k in range(9)]  # 8 frames, then the progress after them
+    frames = [encode(DepthFrame(t / 1e9, np.full((4, 4), k, dtype=np.uint16)))
+              for k, t in enumerate(times[:8])]
+    local = Recorder(tmp_path / "local", cfg, META)
+    for k, data in enumerate(frames):
+        local.on_emit("sensor", "frame", times[k], k, m.decode(data), data)
+    expected = local.finish("completed", None, TIMING)
+    ep, prefix = endpoint(free_port()), "cpsnav/test-digests"
+    with open_session(listen=[ep]) as session:
+        remote = RecorderProcess(RECORDER_COMMAND, tmp_path / "remote", _config_file(tmp_path),
+                                 META)
+        remote.attach_bus(ep, prefix)
+        assert wait_for_liveliness(session, wire.alive_key(prefix, "recorder"), 30)
+        pub = session.declare_publisher(wire.out_key(prefix, "sensor", "bulk"))
+
+        def put(seqs: range, digests: set[int]) -> None:
+            """A bulk of the frames `seqs`, those in `digests` as their digests."""
+            items = [wire.Item("frame", times[k], k, len(frames[k]), 0) if k not in digests
+                     else wire.Item("frame", times[k], k, wire.DIGEST_BYTES, 0, digest=True)
+                     for k in seqs]
+            payload = b"".join(frames[k] if k not in digests else
+                               hashlib.sha256(frames[k]).digest() for k in seqs)
+            pub.put(payload, attachment=wire.BatchHeader(times[seqs.stop], 0, items,
+                                                         []).pack())
+
+        put(range(0, 6), {1, 2, 3, 4, 5})
+        put(range(6, 8), {6, 7})  # frame 6 is kept: the whole bulk is refused
+        put(range(6, 8), {7})
+        deadline = time.monotonic() + 10  # the bus delivers when it does
+        while remote.status()["sim_time_s"] != times[7] / 1e9 and time.monotonic() < deadline:
+            remote.flush()
+        summary = remote.finish("completed", None, TIMING)
+    assert summary["content_hash"] == expected["content_hash"]
+    assert summary["malformed_dropped"] == {"recorder": {"out/sensor/bulk": {"envelope": 1}}}
+    frames_kept = read_run(tmp_path / "remote" / "run.mcap").messages["/sensor/frame"]
+    assert len(frames_kept) == 2  # seq 0 and 6
