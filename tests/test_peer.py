@@ -16,6 +16,7 @@ from cpsnav.errors import Rejected
 from cpsnav.faults import crc
 from cpsnav.nodes import resolve_graph
 from cpsnav.runtime import wire
+from cpsnav.runtime.digests import Digest, Digests
 from cpsnav.runtime.outbox import BULK_BYTES, Outbox, Pending
 from cpsnav.runtime.peer import PeerSchedule
 from cpsnav.runtime.sink import ListSink
@@ -84,9 +85,10 @@ def drive_peers(config, pick_seed: int, max_batch: dict | None = None):
         for f in fates:
             sink.on_fate(names[f.edge], FateRecord(names[f.edge], f.seq, f.t_send, f.fate,
                                                    f.state, f.t_deliver))
-        for stream, (chunks, emits, taken_fates) in outboxes[node].add(items, payloads, fates):
+        for stream, progress, (chunks, emits, taken_fates) in outboxes[node].add(
+                items, payloads, fates):
             pubs[(node, stream)].put(b"".join(chunks), wire.BatchHeader(
-                sched.progress_ns, 0, emits, taken_fates).pack())
+                progress, 0, emits, taken_fates).pack())
     return sink, log
 
 
@@ -164,7 +166,7 @@ def _guidance_run(outbox: Outbox, sched: PeerSchedule) -> list[tuple[str, int]]:
         sched.receive("sensor", wire.BatchHeader(progress, 0, [], []), [], _read)
         for t, _ in sched.runnable():
             item = wire.Item("desired", t, 0, 10, 0)
-            out += [(stream, sched.progress_ns) for stream, _ in
+            out += [(stream, progress) for stream, progress, _ in
                     outbox.add([item], [b"0123456789"], sched.route([item]))]
     return out
 
@@ -192,19 +194,22 @@ def test_a_bulk_goes_out_once_it_holds_bulk_bytes():
     streams = []
     while steps := sched.runnable():
         (t, _), = steps
-        streams.append([s for s, _ in outbox.add([wire.Item("frame", t, 0, len(frame), 0)],
-                                                 [frame], [])])
+        streams.append([s for s, _, _ in outbox.add([wire.Item("frame", t, 0, len(frame), 0)],
+                                                    [frame], [])])
     assert streams == [["batch"], ["batch"], ["batch", "bulk"], ["batch"], ["batch"],
                        ["batch", "bulk"], ["batch"]]  # the frames at 0, 33, ... 200 ms
 
 
-def _sensor_bulks(config, frames: int) -> list[tuple[list, list]]:
-    """The sensor's outbox (with the run's recording) fed `frames` distinct frames, a step
-    each: the (chunks, emits) of every bulk it publishes (digests resolved), batches checked
+def _sensor_bulks(config, frames: int, digests=None) -> list[tuple[int, list, list]]:
+    """The sensor's outbox (with the run's recording; `digests`: its Digests) fed `frames`
+    distinct frames, a step each: the (progress, chunks, emits) of every bulk it publishes,
+    checked to hold every emit before its progress and none before the last; batches checked
     to carry the frames themselves."""
     graph = resolve_graph(config)
     sched = PeerSchedule(graph, "sensor", max_batch=1)
     outbox = Outbox(sched, graph.nodes["sensor"].spec.outputs, config.recording)
+    if digests is not None:
+        outbox._digests = digests
     sched.receive("plant", wire.BatchHeader(sched.end_ns + 1, 0, [], []), [], _read)
     bulks = []
     try:
@@ -212,23 +217,28 @@ def _sensor_bulks(config, frames: int) -> list[tuple[list, list]]:
             (t, _), = sched.runnable()
             data = bytes([seq]) * 1000
             item = wire.Item("frame", t, seq, len(data), crc(data))
-            for stream, (chunks, emits, _) in outbox.add([item], [data], sched.route([item])):
+            for stream, progress, (chunks, emits, _) in outbox.add([item], [data],
+                                                                   sched.route([item])):
                 if stream == "batch":
                     assert chunks == [data] and emits == [item]
                 else:
-                    bulks.append((chunks, emits))
-        bulks += [(c, e) for s, (c, e, _) in outbox.rest() if s == "bulk"]
+                    bulks.append((progress, chunks, emits))
+        bulks += [(p, c, e) for s, p, (c, e, _) in outbox.rest() if s == "bulk"]
     finally:
         outbox.close()
+    last = 0
+    for progress, _, emits in bulks:
+        assert all(last <= i.t_ns < progress for i in emits)
+        last = progress
+    assert last == sched.progress_ns
     return bulks
-
-
 @pytest.mark.parametrize("mode", ["full", "none"])
 def test_a_bulk_carries_the_frames_the_recorder_does_not_write_as_their_digests(mode):
     data = lossy_config(1.0).model_dump(by_alias=True)
     data["recording"].update(mode=mode, depth_every_n=3)
     config = ScenarioConfig.model_validate(data)
-    chunks, emits = (sum(parts, []) for parts in zip(*_sensor_bulks(config, 20), strict=True))
+    bulks = _sensor_bulks(config, 20)
+    chunks, emits = (sum(parts, []) for parts in list(zip(*bulks, strict=True))[1:])
     assert [i.seq for i in emits] == list(range(20))
     kept = [i.seq for i in emits if not i.digest]
     assert kept == ([0, 3, 6, 9, 12, 15, 18] if mode == "full" else [])
@@ -249,7 +259,7 @@ def test_frames_a_node_reads_from_the_bulks_go_in_full():
                               if not e["from"].startswith("guidance.")]
     config = ScenarioConfig.model_validate(data)
     assert PeerSchedule(resolve_graph(config), "sensor").bulk_read_ports == {"frame"}
-    emits = [i for _, e in _sensor_bulks(config, 5) for i in e]
+    emits = [i for _, _, e in _sensor_bulks(config, 5) for i in e]
     assert len(emits) == 5 and not any(i.digest for i in emits)
 
 
@@ -261,3 +271,47 @@ def test_a_node_refuses_a_digest_where_a_message_to_it_is_due():
     with pytest.raises(Rejected, match="envelope: a digest where a message"):
         guidance.receive("sensor", head, [bytes(wire.DIGEST_BYTES)], _read)
     assert guidance.progress["sensor"] == 0
+
+
+class _HeldDigests(Digests):
+    """Digests that come only when the test says (`release`) or at `finish`."""
+
+    def __init__(self):
+        super().__init__()
+        self.held = []
+
+    def submit(self, data: bytes) -> Digest:
+        self.held.append(Digest(data))
+        return self.held[-1]
+
+    def release(self, n: int) -> None:
+        for d in self.held[:n]:
+            if d.value is None:
+                d.value, d.data = hashlib.sha256(d.data).digest(), None
+
+    def finish(self) -> None:
+        self.release(len(self.held))
+
+
+def test_a_due_bulk_goes_out_without_the_steps_whose_digests_are_to_come():
+    data = lossy_config(1.0).model_dump(by_alias=True)
+    data["recording"]["mode"] = "none"
+    config = ScenarioConfig.model_validate(data)
+    graph = resolve_graph(config)
+    sched = PeerSchedule(graph, "sensor", max_batch=1)
+    outbox = Outbox(sched, graph.nodes["sensor"].spec.outputs, config.recording)
+    outbox._digests = held = _HeldDigests()
+    sched.receive("plant", wire.BatchHeader(sched.end_ns + 1, 0, [], []), [], _read)
+    bulks = []
+    for seq in range(31):
+        if seq == 17:
+            held.release(12)  # the frames before 400 ms
+        (t, _), = sched.runnable()
+        item = wire.Item("frame", t, seq, 3, 0)
+        bulks += [(progress, emits) for stream, progress, (_, emits, _) in
+                  outbox.add([item], [b"abc"], []) if stream == "bulk"]
+    # due at 500 ms (frame 15), the first 12 digests only came at frame 17: those then, with
+    # progress 400 ms (frame 12's step), and the rest at the end, once every digest is in
+    assert [(p, [i.seq for i in e]) for p, e in bulks] == [
+        (400_000_000, list(range(12))), (sched.progress_ns, list(range(12, 31)))]
+    assert sched.finished

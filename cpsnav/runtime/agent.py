@@ -217,8 +217,8 @@ class Agent:
             else:
                 self._drop(key, Rejected("type", f"{type(head).__name__} in lockstep"))
         if started and sched.finished:
-            for stream, taken in outbox.rest():  # stopped ahead of the stop time
-                self._send(stream, sched.progress_ns, taken)
+            for stream, progress, taken in outbox.rest():  # stopped ahead of the stop time
+                self._send(stream, progress, taken)
         report = {"node": self.name, "steps": sched.next, "hop_ns": hops, "busy_ns": busy,
                   "step_s": self.step_s, "probe_ns": self.probe_ns,
                   "usage": {**process_usage(), "cpu_run_s": cpu_s() - cpu_start},
@@ -279,8 +279,8 @@ class Agent:
                 chunks.append(data)
         due = outbox.add(items, chunks, sched.route(items))
         busy = time.monotonic_ns() - begin
-        for stream, taken in due:
-            self._send(stream, sched.progress_ns, taken)
+        for stream, progress, taken in due:
+            self._send(stream, progress, taken)
         return busy
 
     def _send(self, stream: str, progress_ns: int, taken: Taken) -> None:

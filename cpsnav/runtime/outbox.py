@@ -15,16 +15,18 @@ A depth frame that the recorder does not write (RecordingConfig.keeps_frame) and
 reads from the bulks goes in the bulk as the sha256 digest of its bytes (ours; wire.Item
 `digest`), taken on a worker thread (cpsnav.runtime.digests): the content hash needs no more
 of it, and the frame is then neither copied into the bulk nor out of it, nor does it fill
-bulks (issue 15: the recorder process's CPU). The batches always carry the frames.
+bulks (issue 15: the recorder process's CPU). The batches always carry the frames. The node
+never waits for a digest: a bulk that is due goes out with the steps before the first one
+whose digest is still to come (its progress that step's time), the rest at the next chance;
+only the last bulk waits for every digest.
 """
 
 from collections.abc import Mapping
-from concurrent.futures import Future
 
 from cpsnav.config import RecordingConfig
 from cpsnav.messages import DepthFrame
 from cpsnav.runtime import wire
-from cpsnav.runtime.digests import Digests
+from cpsnav.runtime.digests import Digest, Digests
 from cpsnav.runtime.peer import PeerSchedule
 
 BULK_NS = 500_000_000  # sim time between two bulks of a node (and its last one at the end)
@@ -32,6 +34,7 @@ BULK_NS = 500_000_000  # sim time between two bulks of a node (and its last one 
 # cost the sensor more CPU, not less (measured)
 BULK_BYTES = 1 << 20
 Taken = tuple[list[bytes], list[wire.Item], list[wire.FateItem]]  # chunks, emits, fates
+Due = tuple[str, int, Taken]  # stream, the progress it publishes, what
 
 
 class Pending:
@@ -63,6 +66,22 @@ class Pending:
         self.since = progress_ns
         return taken
 
+    def peek(self) -> Taken:
+        """What `take` would give now, left in place."""
+        return self._chunks, self._items, self._fates
+
+    def take_before(self, t_ns: int) -> Taken:
+        """What `take` gives of the steps before t_ns (a step time in the runs held); keeps
+        the rest, its fates re-pointed."""
+        k = next((n for n, i in enumerate(self._items) if i.t_ns >= t_ns), len(self._items))
+        f = next((n for n, x in enumerate(self._fates) if x.emit >= k), len(self._fates))
+        taken = self._chunks[:k], self._items[:k], self._fates[:f]
+        self._chunks, self._items = self._chunks[k:], self._items[k:]
+        self._fates = [x._replace(emit=x.emit - k) for x in self._fates[f:]]
+        self.bytes = sum(i.length for i in self._items)
+        self.since = t_ns
+        return taken
+
 
 class Outbox:
     """The batch and bulk streams of the node `sched` schedules; with its `outputs` (port ->
@@ -81,35 +100,37 @@ class Outbox:
         self._digests = Digests()
 
     def add(self, items: list[wire.Item], chunks: list[bytes],
-            fates: list[wire.FateItem]) -> list[tuple[str, Taken]]:
+            fates: list[wire.FateItem]) -> list[Due]:
         """Add the emits and fates of the run of steps just run; what to publish now,
-        (stream, taken) in order: the batch first."""
+        (stream, progress, taken) in order: the batch first."""
         sched, out = self.sched, []
         progress, done = sched.progress_ns, sched.finished
         if self.batch is not None:
             self.batch.add(items, chunks, fates)
             if done or sched.unblocks(self.batch.since, progress):
-                out.append(("batch", self.batch.take(progress)))
+                out.append(("batch", progress, self.batch.take(progress)))
         if self._frames:
             items, chunks = self._stand_ins(items, chunks)
         self.bulk.add(items, chunks, fates)
-        if done or progress - self.bulk.since >= BULK_NS or self.bulk.bytes >= BULK_BYTES:
-            out.append(("bulk", self._resolved(self.bulk.take(progress))))
+        if done:
+            out.append(self._last_bulk(progress))
+        elif progress - self.bulk.since >= BULK_NS or self.bulk.bytes >= BULK_BYTES:
+            out += self._ready_bulk(progress)
         return out
 
-    def rest(self) -> list[tuple[str, Taken]]:
+    def rest(self) -> list[Due]:
         """At the end (a stop time already passed, so no step ran to say it): what neither
         stream has published up to the progress yet."""
         progress = self.sched.progress_ns
-        return [(stream, self._resolved(p.take(progress)))
-                for stream, p in (("batch", self.batch), ("bulk", self.bulk))
-                if p is not None and p.since != progress]
+        out = [] if self.batch is None or self.batch.since == progress else [
+            ("batch", progress, self.batch.take(progress))]
+        return out + ([] if self.bulk.since == progress else [self._last_bulk(progress)])
 
     def close(self) -> None:
-        self._digests.close()
+        self._digests.finish()
 
     def _stand_ins(self, items: list[wire.Item], chunks: list[bytes]
-                   ) -> tuple[list[wire.Item], list[bytes | Future]]:
+                   ) -> tuple[list[wire.Item], list[bytes | Digest]]:
         """The bulk's share of a run of steps: each frame the recorder does not write as
         the digest of its bytes, to come."""
         frames, keeps = self._frames, self._keeps_frame
@@ -124,10 +145,26 @@ class Outbox:
             out_chunks.append(chunk)
         return out_items, out_chunks
 
-    @staticmethod
-    def _resolved(taken: Taken) -> Taken:
-        """`taken` with every digest to come in (waiting for it)."""
-        chunks, items, fates = taken
-        if any(i.digest for i in items):
-            chunks = [c.result() if isinstance(c, Future) else c for c in chunks]
-        return chunks, items, fates
+    def _ready_bulk(self, progress: int) -> list[Due]:
+        """The due bulk, without the steps from the first one whose digest is still to come
+        on (none if that is its first)."""
+        chunks, items, _ = self.bulk.peek()
+        waiting = next((i.t_ns for i, c in zip(items, chunks, strict=True)
+                        if i.digest and c.value is None), None)
+        if waiting is None:
+            return [("bulk", progress, _resolved(self.bulk.take(progress)))]
+        if waiting == items[0].t_ns:  # not one step ready
+            return []
+        return [("bulk", waiting, _resolved(self.bulk.take_before(waiting)))]
+
+    def _last_bulk(self, progress: int) -> Due:
+        self._digests.finish()  # every digest taken
+        return "bulk", progress, _resolved(self.bulk.take(progress))
+
+
+def _resolved(taken: Taken) -> Taken:
+    """`taken` with the digests in place of their Digests."""
+    chunks, items, fates = taken
+    if any(i.digest for i in items):
+        chunks = [c.value if isinstance(c, Digest) else c for c in chunks]
+    return chunks, items, fates
