@@ -13,9 +13,12 @@ check is a Rejected error; `Drops` counts it per port and reason and logs at mos
 reason per second, and the receiver goes on.
 """
 
+import functools
 import logging
 import math
+import operator
 import time
+from collections.abc import Callable
 from dataclasses import fields
 from typing import Any
 
@@ -126,19 +129,29 @@ def corrupted_delivery(msg: Message, bits: int, seed: int, edge: str, seq: int) 
     reject_corrupted(data, crc(data), bits, seed, edge, seq)
 
 
+@functools.cache
+def _float_fields(cls: type) -> tuple[tuple[str, ...], Callable[[Message], tuple]]:
+    """The names of the float fields of message type `cls`, and a getter of their values."""
+    names = tuple(f.name for f in fields(cls) if f.type in (float, "float"))
+    get = operator.attrgetter(*names) if names else (lambda _msg: ())
+    return names, (get if len(names) != 1 else lambda msg: (get(msg),))
+
+
 def _check_values(msg: Message) -> None:
     """Rejected unless every field is finite (the exceptions: _MAY_BE_INFINITE) and an image
-    has pixels."""
+    has pixels. (A decoded message's float fields hold floats: struct gives them.)"""
     if isinstance(msg, DepthFrame):
         if msg.depth_mm.size == 0:
             raise Rejected("shape", f"an empty image {msg.depth_mm.shape}")
         return
+    names, values = _float_fields(type(msg))
+    values = values(msg)
+    if all(map(math.isfinite, values)):  # the usual case, in one pass
+        return
     unbounded = _MAY_BE_INFINITE.get(type(msg), ())
-    for f in fields(msg):
-        value = getattr(msg, f.name)
-        if isinstance(value, float) and not (math.isfinite(value) or (
-                f.name in unbounded and not math.isnan(value))):
-            raise Rejected("non_finite", f"{type(msg).__name__}.{f.name} = {value}")
+    for name, value in zip(names, values, strict=True):
+        if not (math.isfinite(value) or (name in unbounded and not math.isnan(value))):
+            raise Rejected("non_finite", f"{type(msg).__name__}.{name} = {value}")
 
 
 def malformed_dropped(reports: dict[str, dict]) -> dict[str, dict[str, dict[str, int]]]:
