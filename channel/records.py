@@ -13,7 +13,7 @@ channel, so they count in `sent`, `dropped` and `rate_skipped` but not in `loss_
 """
 
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 Fate = Literal["delivered", "dropped", "late"]
 FATES: tuple[Fate, ...] = ("delivered", "dropped", "late")
@@ -21,9 +21,9 @@ RATE_STATE = "rate"
 COPY_STATE = "duplicate"  # a second arrival of a message (a duplicate fault, cpsnav.faults)
 
 
-@dataclass(frozen=True, slots=True)
-class FateRecord:
-    """One decision of one link."""
+class FateRecord(NamedTuple):
+    """One decision of one link (a named tuple: one is made per message and link, and a
+    tuple is built three times faster than a frozen dataclass)."""
 
     link: str
     seq: int

@@ -21,7 +21,7 @@ A node class declares, once, in the class itself:
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
@@ -77,9 +77,9 @@ def to_ns(t_s: float) -> int:
     return round(t_s * NS_PER_S)
 
 
-@dataclass(frozen=True)
-class Delivery:
-    """A message arriving on one of a node's input ports."""
+class Delivery(NamedTuple):
+    """A message arriving on one of a node's input ports (a named tuple: one is made per
+    delivered message, three times faster than a frozen dataclass)."""
 
     port: str
     t_send_ns: int

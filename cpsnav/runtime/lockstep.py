@@ -65,8 +65,10 @@ class StepInboxes:
 
     def take(self, k: int) -> list[Delivery]:
         """Step k's inbox, sorted by (t_deliver, t_send, edge, seq)."""
-        waiting = self._waiting.pop(k, [])
-        waiting.sort(key=lambda w: w[:4])
+        waiting = self._waiting.pop(k, None)
+        if waiting is None:
+            return []
+        waiting.sort()  # (edge, seq) is unique, so the Delivery is never compared
         return [w[4] for w in waiting]
 
 
