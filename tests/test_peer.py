@@ -16,7 +16,7 @@ from cpsnav.errors import Rejected
 from cpsnav.faults import crc
 from cpsnav.nodes import resolve_graph
 from cpsnav.runtime import wire
-from cpsnav.runtime.digests import Digest, Digests
+from cpsnav.runtime.digests import CHUNK, Digests
 from cpsnav.runtime.outbox import BULK_BYTES, Outbox, Pending
 from cpsnav.runtime.peer import PeerSchedule
 from cpsnav.runtime.sink import ListSink
@@ -200,32 +200,29 @@ def test_a_bulk_goes_out_once_it_holds_bulk_bytes():
                        ["batch", "bulk"], ["batch"]]  # the frames at 0, 33, ... 200 ms
 
 
-def _sensor_bulks(config, frames: int, digests=None) -> list[tuple[int, list, list]]:
-    """The sensor's outbox (with the run's recording; `digests`: its Digests) fed `frames`
-    distinct frames, a step each: the (progress, chunks, emits) of every bulk it publishes,
+def _sensor_bulks(config, frames: int) -> list[tuple[int, list, list]]:
+    """The sensor's outbox (with the run's recording) fed `frames` distinct frames, a step
+    each, idle between them: the (progress, chunks, emits) of every bulk it publishes,
     checked to hold every emit before its progress and none before the last; batches checked
     to carry the frames themselves."""
     graph = resolve_graph(config)
     sched = PeerSchedule(graph, "sensor", max_batch=1)
     outbox = Outbox(sched, graph.nodes["sensor"].spec.outputs, config.recording)
-    if digests is not None:
-        outbox._digests = digests
     sched.receive("plant", wire.BatchHeader(sched.end_ns + 1, 0, [], []), [], _read)
     bulks = []
-    try:
-        for seq in range(frames):
-            (t, _), = sched.runnable()
-            data = bytes([seq]) * 1000
-            item = wire.Item("frame", t, seq, len(data), crc(data))
-            for stream, progress, (chunks, emits, _) in outbox.add([item], [data],
-                                                                   sched.route([item])):
-                if stream == "batch":
-                    assert chunks == [data] and emits == [item]
-                else:
-                    bulks.append((progress, chunks, emits))
-        bulks += [(p, c, e) for s, p, (c, e, _) in outbox.rest() if s == "bulk"]
-    finally:
-        outbox.close()
+    for seq in range(frames):
+        (t, _), = sched.runnable()
+        data = bytes([seq]) * 1000
+        item = wire.Item("frame", t, seq, len(data), crc(data))
+        due = outbox.add([item], [data], sched.route([item]))
+        while outbox.digesting:
+            due += outbox.digest_step()
+        for stream, progress, (chunks, emits, _) in due:
+            if stream == "batch":
+                assert chunks == [data] and emits == [item]
+            else:
+                bulks.append((progress, chunks, emits))
+    bulks += [(p, c, e) for s, p, (c, e, _) in outbox.rest() if s == "bulk"]
     last = 0
     for progress, _, emits in bulks:
         assert all(last <= i.t_ns < progress for i in emits)
@@ -273,45 +270,44 @@ def test_a_node_refuses_a_digest_where_a_message_to_it_is_due():
     assert guidance.progress["sensor"] == 0
 
 
-class _HeldDigests(Digests):
-    """Digests that come only when the test says (`release`) or at `finish`."""
-
-    def __init__(self):
-        super().__init__()
-        self.held = []
-
-    def submit(self, data: bytes) -> Digest:
-        self.held.append(Digest(data))
-        return self.held[-1]
-
-    def release(self, n: int) -> None:
-        for d in self.held[:n]:
-            if d.value is None:
-                d.value, d.data = hashlib.sha256(d.data).digest(), None
-
-    def finish(self) -> None:
-        self.release(len(self.held))
-
-
-def test_a_due_bulk_goes_out_without_the_steps_whose_digests_are_to_come():
-    data = lossy_config(1.0).model_dump(by_alias=True)
+def test_a_due_bulk_waits_for_its_digests_and_after_bulk_ns_more_goes_without_them():
+    data = lossy_config(2.0).model_dump(by_alias=True)
     data["recording"]["mode"] = "none"
     config = ScenarioConfig.model_validate(data)
     graph = resolve_graph(config)
     sched = PeerSchedule(graph, "sensor", max_batch=1)
     outbox = Outbox(sched, graph.nodes["sensor"].spec.outputs, config.recording)
-    outbox._digests = held = _HeldDigests()
     sched.receive("plant", wire.BatchHeader(sched.end_ns + 1, 0, [], []), [], _read)
     bulks = []
-    for seq in range(31):
-        if seq == 17:
-            held.release(12)  # the frames before 400 ms
+    for seq in range(61):
+        due = []
+        if seq in (17, 55):  # idle for 12 (10) digests, not all the bulk's
+            due = [d for _ in range(12 if seq == 17 else 10) for d in outbox.digest_step()]
+        if seq == 20:  # idle until every digest is in: the due bulk goes
+            while outbox.digesting:
+                due += outbox.digest_step()
         (t, _), = sched.runnable()
         item = wire.Item("frame", t, seq, 3, 0)
-        bulks += [(progress, emits) for stream, progress, (_, emits, _) in
-                  outbox.add([item], [b"abc"], []) if stream == "bulk"]
-    # due at 500 ms (frame 15), the first 12 digests only came at frame 17: those then, with
-    # progress 400 ms (frame 12's step), and the rest at the end, once every digest is in
-    assert [(p, [i.seq for i in e]) for p, e in bulks] == [
-        (400_000_000, list(range(12))), (sched.progress_ns, list(range(12, 31)))]
-    assert sched.finished
+        due += outbox.add([item], [bytes([seq]) * 3], [])
+        bulks += [(progress, [(i.seq, c) for i, c in zip(emits, chunks, strict=True)])
+                  for stream, progress, (chunks, emits, _) in due if stream == "bulk"]
+    # due at 500 ms (frame 15), whole at frame 20 (progress 666.7 ms, frame 20's step);
+    # the next due at 1166.7 ms, not whole by 1666.7 ms: the 10 steps with their digests
+    # in at frame 55 go then (progress 1 s, frame 30's step); the rest at the end
+    assert [(p, [seq for seq, _ in b]) for p, b in bulks] == [
+        (666_666_667, list(range(20))), (1_000_000_000, list(range(20, 30))),
+        (sched.progress_ns, list(range(30, 61)))]
+    assert all(c == hashlib.sha256(bytes([seq]) * 3).digest() for _, b in bulks for seq, c in b)
+    assert sched.finished and not outbox.digesting
+
+
+def test_a_digest_is_taken_a_piece_at_a_time():
+    data = bytes(range(256)) * 1000
+    digests = Digests()
+    digest = digests.submit(data)
+    steps = 1
+    while not digests.step():
+        assert digest.value is None and digests
+        steps += 1
+    assert steps == -(-len(data) // CHUNK) and not digests
+    assert digest.value == hashlib.sha256(data).digest()

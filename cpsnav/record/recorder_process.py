@@ -46,13 +46,12 @@ from cpsnav.graph import end_ns
 from cpsnav.messages import DepthFrame, Message, decode, encode
 from cpsnav.node import final_progress
 from cpsnav.runtime import inbound, wire
-from cpsnav.runtime.digests import RECORDING_NICE
 from cpsnav.runtime.inbound import Drops
 from cpsnav.runtime.procs import CHILD_ENV, describe_exit
 from cpsnav.runtime.stats import cpu_s, process_usage
 
 STATUS_EVERY_S = 0.25
-NICE = RECORDING_NICE  # the process's niceness increment: recording yields to the simulation
+NICE = 5  # the process's niceness increment: recording yields to the simulation
 BATCH = 256  # queued calls per write at most
 _HEAD = struct.Struct("<II")  # pickle length, number of out-of-band buffers
 _FINISH_TIMEOUT_S = 120.0

@@ -179,21 +179,19 @@ class Agent:
                      ) -> None:
         """Run the node's steps (`recording`: the run's, which says what its bulks may
         carry as digests, cpsnav.runtime.outbox; None: none)."""
-        outbox = Outbox(sched, self.spec.outputs, recording)
-        try:
-            self._lockstep(sched, outbox)
-        finally:
-            outbox.close()
-
-    def _lockstep(self, sched: PeerSchedule, outbox: Outbox) -> None:
         hops: dict[str, list[int]] = {up: [] for up in sched.progress}
         busy = 0
         cpu_start = cpu_s()
+        outbox = Outbox(sched, self.spec.outputs, recording)
         started = False  # upstream batches may come before the start: they are kept
         while not self.stop.is_set() and not sched.finished:
             steps = sched.runnable() if started else []
             if steps:
                 busy += self._run_batch(sched, steps, outbox)
+                continue
+            if outbox.digesting and self.inbox.empty():  # idle: take a piece of a digest
+                for stream, progress, taken in outbox.digest_step():
+                    self._send(stream, progress, taken)
                 continue
             item = self._next(_POLL_S)
             if item is None:

@@ -1,68 +1,66 @@
-"""sha256 digests of payloads, taken on a worker thread of lower priority (ours).
+"""sha256 digests of payloads, taken piecewise in a node's idle time (ours).
 
 A node's bulk carries a depth frame that the recorder does not write as the digest of its
-bytes, the one thing the content hash needs of it (cpsnav.runtime.outbox). hashlib releases
-the GIL over a big buffer, so the digest is taken beside the node's own work, on a thread at
-RECORDING_NICE: as in the recorder process, which took it before, recording yields to the
-simulation. The node never waits for a digest while it runs (a bulk goes out without the
-steps whose digests are still to come); only at its end, `finish()` waits for all of them.
+bytes, the one thing the content hash needs of it (cpsnav.runtime.outbox). The agent takes
+the digests on its own thread while it waits for its upstream nodes (`step`: CHUNK bytes at
+a time, so an arriving batch waits for at most one chunk, ~50 us): no thread of its own to
+wake, none to compete with the nodes downstream for the other core just when a frame has
+gone out to them. `finish()` takes the rest at once (at the node's end).
 """
 
 import hashlib
-import os
-import queue
-import sys
-import threading
+from collections import deque
 
-RECORDING_NICE = 5  # the niceness increment of what records (the recorder process, digests)
+CHUNK = 1 << 16  # bytes hashed per `step`
 
 
 class Digest:
     """The digest of `data` to come: `value` (32 bytes) is None until it is taken."""
 
-    __slots__ = ("data", "value")
+    __slots__ = ("_data", "_hash", "_at", "value")
 
     def __init__(self, data: bytes):
-        self.data: bytes | None = data
+        self._data = memoryview(data)
+        self._hash = hashlib.sha256()
+        self._at = 0
         self.value: bytes | None = None
 
-
-def _lower_priority() -> None:
-    """This thread at RECORDING_NICE more (Linux: the niceness is a thread's own)."""
-    if sys.platform.startswith("linux"):
-        tid = threading.get_native_id()
-        try:
-            os.setpriority(os.PRIO_PROCESS, tid,
-                           os.getpriority(os.PRIO_PROCESS, tid) + RECORDING_NICE)
-        except OSError:  # not allowed here: the digests are the same, only sooner
-            pass
+    def _advance(self, n: int) -> bool:
+        """Hash up to n more bytes; True once the digest is taken."""
+        self._hash.update(self._data[self._at:self._at + n])
+        self._at += n
+        if self._at >= len(self._data):
+            self.value, self._data, self._hash = self._hash.digest(), None, None
+            return True
+        return False
 
 
 class Digests:
-    """The worker thread, started at the first `submit` after a `finish`."""
+    """The digests to come, in the order submitted."""
 
     def __init__(self) -> None:
-        self._queue: queue.SimpleQueue[Digest | None] = queue.SimpleQueue()
-        self._worker: threading.Thread | None = None
+        self._queue: deque[Digest] = deque()
+
+    def __bool__(self) -> bool:
+        """True while a digest is still to come."""
+        return bool(self._queue)
 
     def submit(self, data: bytes) -> Digest:
         """The digest of `data` (bytes nobody modifies), to come."""
-        if self._worker is None:
-            self._worker = threading.Thread(target=self._work, name="digests", daemon=True)
-            self._worker.start()
         digest = Digest(data)
-        self._queue.put(digest)
+        self._queue.append(digest)
         return digest
 
-    def finish(self) -> None:
-        """Wait until every digest submitted is taken; end the thread."""
-        if self._worker is not None:
-            self._queue.put(None)
-            self._worker.join()
-            self._worker = None
+    def step(self) -> bool:
+        """Hash the next CHUNK bytes; True if that completed a digest."""
+        if not self._queue:
+            return False
+        if self._queue[0]._advance(CHUNK):
+            self._queue.popleft()
+            return True
+        return False
 
-    def _work(self) -> None:
-        _lower_priority()
-        while (digest := self._queue.get()) is not None:
-            digest.value = hashlib.sha256(digest.data).digest()
-            digest.data = None
+    def finish(self) -> None:
+        """Take every digest still to come."""
+        while self._queue:
+            self._queue.popleft()._advance(1 << 62)

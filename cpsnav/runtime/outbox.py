@@ -15,10 +15,11 @@ A depth frame that the recorder does not write (RecordingConfig.keeps_frame) and
 reads from the bulks goes in the bulk as the sha256 digest of its bytes (ours; wire.Item
 `digest`), taken on a worker thread (cpsnav.runtime.digests): the content hash needs no more
 of it, and the frame is then neither copied into the bulk nor out of it, nor does it fill
-bulks (issue 15: the recorder process's CPU). The batches always carry the frames. The node
-never waits for a digest: a bulk that is due goes out with the steps before the first one
-whose digest is still to come (its progress that step's time), the rest at the next chance;
-only the last bulk waits for every digest.
+bulks (issue 15: the recorder process's CPU). The batches always carry the frames. The
+digests are taken while the node waits for its upstream nodes (`digest_step`), so a bulk
+that is due goes out once its digests are in; one that has waited BULK_NS more goes out with
+the steps before the first one whose digest is still to come (its progress that step's
+time); the last bulk takes every digest left.
 """
 
 from collections.abc import Mapping
@@ -86,7 +87,7 @@ class Pending:
 class Outbox:
     """The batch and bulk streams of the node `sched` schedules; with its `outputs` (port ->
     message type) and the run's `recording`, the depth frames that go in the bulks as their
-    digests. `close()` when done."""
+    digests."""
 
     def __init__(self, sched: PeerSchedule, outputs: Mapping[str, type] | None = None,
                  recording: RecordingConfig | None = None):
@@ -114,9 +115,25 @@ class Outbox:
         self.bulk.add(items, chunks, fates)
         if done:
             out.append(self._last_bulk(progress))
-        elif progress - self.bulk.since >= BULK_NS or self.bulk.bytes >= BULK_BYTES:
-            out += self._ready_bulk(progress)
+        elif self._bulk_due(progress):
+            out += self._ready_bulk(progress, whole=progress - self.bulk.since < 2 * BULK_NS)
         return out
+
+    @property
+    def digesting(self) -> bool:
+        """True while a frame's digest is still to come."""
+        return bool(self._digests)
+
+    def digest_step(self) -> list[Due]:
+        """Take a piece of the next digest to come (cpsnav.runtime.digests.CHUNK bytes);
+        the bulk, if that lets a due one go out."""
+        progress = self.sched.progress_ns
+        if self._digests.step() and self._bulk_due(progress):
+            return self._ready_bulk(progress, whole=True)
+        return []
+
+    def _bulk_due(self, progress: int) -> bool:
+        return progress - self.bulk.since >= BULK_NS or self.bulk.bytes >= BULK_BYTES
 
     def rest(self) -> list[Due]:
         """At the end (a stop time already passed, so no step ran to say it): what neither
@@ -125,9 +142,6 @@ class Outbox:
         out = [] if self.batch is None or self.batch.since == progress else [
             ("batch", progress, self.batch.take(progress))]
         return out + ([] if self.bulk.since == progress else [self._last_bulk(progress)])
-
-    def close(self) -> None:
-        self._digests.finish()
 
     def _stand_ins(self, items: list[wire.Item], chunks: list[bytes]
                    ) -> tuple[list[wire.Item], list[bytes | Digest]]:
@@ -145,15 +159,15 @@ class Outbox:
             out_chunks.append(chunk)
         return out_items, out_chunks
 
-    def _ready_bulk(self, progress: int) -> list[Due]:
-        """The due bulk, without the steps from the first one whose digest is still to come
-        on (none if that is its first)."""
+    def _ready_bulk(self, progress: int, whole: bool) -> list[Due]:
+        """The due bulk if its digests are in; else, unless `whole`, without the steps from
+        the first one whose digest is still to come on (none if that is its first)."""
         chunks, items, _ = self.bulk.peek()
         waiting = next((i.t_ns for i, c in zip(items, chunks, strict=True)
                         if i.digest and c.value is None), None)
         if waiting is None:
             return [("bulk", progress, _resolved(self.bulk.take(progress)))]
-        if waiting == items[0].t_ns:  # not one step ready
+        if whole or waiting == items[0].t_ns:  # not one step ready
             return []
         return [("bulk", waiting, _resolved(self.bulk.take_before(waiting)))]
 
