@@ -47,10 +47,11 @@ from cpsnav.messages import DepthFrame, Message, decode, encode
 from cpsnav.node import final_progress
 from cpsnav.runtime import inbound, wire
 from cpsnav.runtime.inbound import Drops
-from cpsnav.runtime.procs import CHILD_ENV, OFF_PATH_NICE, describe_exit
+from cpsnav.runtime.procs import CHILD_ENV, describe_exit
 from cpsnav.runtime.stats import cpu_s, process_usage
 
 STATUS_EVERY_S = 0.25
+NICE = 5  # the process's niceness increment: recording yields to the simulation
 BATCH = 256  # queued calls per write at most
 _HEAD = struct.Struct("<II")  # pickle length, number of out-of-band buffers
 _FINISH_TIMEOUT_S = 120.0
@@ -455,7 +456,7 @@ def main(argv: list[str] | None = None) -> int:
     from cpsnav.config import ScenarioConfig
     from cpsnav.record.recorder import Recorder
 
-    os.nice(OFF_PATH_NICE)  # recording yields to the simulation
+    os.nice(NICE)
     config = ScenarioConfig.model_validate_json(args.config.read_text())
     meta = json.loads(args.meta)
     recorder = Recorder(args.out, config, meta, args.live_port)

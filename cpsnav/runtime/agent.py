@@ -16,14 +16,12 @@ subscriber to the batches of each upstream node, its publishers, then the liveli
   progress allows (cpsnav.runtime.peer) with the node's generator named_rng(seed, name),
   decides its out-edges' fates, and publishes its batches and bulks (cpsnav.runtime.wire)
   when cpsnav.runtime.outbox says they are due; then it waits for the next upstream batch
-  (a node no other node waits on reads the bulks, and runs at OFF_PATH_NICE, as the
-  recorder does: it yields to the nodes on the run's critical path; frames' digests for the
-  bulks are taken while the agent waits, cpsnav.runtime.outbox). A `stop` carrying a stop
-  time T (an interrupt) makes T the run's end: it runs its steps up to T, publishes its
-  last batch and bulk (also when it was already past T) and goes on as at the end. When it
-  has run its last step it publishes a report (the one-way latency of every batch it
-  received, its compute time, the time inside the node's steps (perf_counter around each),
-  its CPU seconds (over its life, and since the start: cpu_run_s) and peak RSS).
+  (a node no other node waits on reads the bulks). A `stop` carrying a stop time T (an
+  interrupt) makes T the run's end: it runs its steps up to T, publishes its last batch
+  and bulk (also when it was already past T) and goes on as at the end. When it has run its last
+  step it publishes a report (the one-way latency of every batch it received, its compute
+  time, the time inside the node's steps (perf_counter around each), its CPU seconds (over
+  its life, and since the start: cpu_run_s) and peak RSS).
 - `--probe` (lockstep, for benchmarks/graph_speed.py): before each batch the agent also puts
   a raw 8-byte stamp on the same session (cpsnav.runtime.wire PROBE), and its report gives
   the one-way latency of its upstream nodes' probes beside that of their batches.
@@ -41,7 +39,6 @@ launcher reports it with the node's name).
 """
 
 import logging
-import os
 import queue
 import signal
 import threading
@@ -62,7 +59,6 @@ from cpsnav.runtime import inbound, wire
 from cpsnav.runtime.inbound import Drops, MessageCheck
 from cpsnav.runtime.outbox import Outbox, Taken
 from cpsnav.runtime.peer import PeerSchedule
-from cpsnav.runtime.procs import OFF_PATH_NICE
 from cpsnav.runtime.stats import cpu_s, process_usage
 from cpsnav.seeding import named_rng
 from cpsnav.zenoh_session import (
@@ -396,8 +392,6 @@ def serve(graph: Graph, name: str, node: Node, connect: str, prefix: str, mode: 
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
         if sched is not None:
-            if sched.stream == "bulk":  # no node waits on it: it yields, as the recorder does
-                os.nice(OFF_PATH_NICE)
             agent.run_lockstep(sched, recording)
         else:
             agent.run_realtime(graph.end_ns)

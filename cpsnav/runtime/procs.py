@@ -36,9 +36,6 @@ SINGLE_THREADED = {"OPENCV_FOR_THREADS_NUM": "1", "OPENBLAS_NUM_THREADS": "1",
 # the recorder alone took 15 000 fewer in a Fig. 20 run (35k -> 20k), about 0.08 s of CPU
 MALLOC_REUSE = {"MALLOC_MMAP_THRESHOLD_": str(32 << 20), "MALLOC_TRIM_THRESHOLD_": str(64 << 20)}
 CHILD_ENV = {**SINGLE_THREADED, **MALLOC_REUSE}  # the environment of a run's processes
-# the niceness increment of the processes no node waits on (the recorder process, sink nodes
-# such as the monitor): they run in the time the simulation leaves
-OFF_PATH_NICE = 5
 
 
 def describe_exit(returncode: int) -> str:
