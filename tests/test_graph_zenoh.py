@@ -4,6 +4,7 @@ A small scene at quarter Kinect resolution keeps each run about a second of sim 
 config has random frame losses and a scripted command outage, so the fates matter.
 """
 
+import hashlib
 import json
 import os
 import signal
@@ -108,6 +109,30 @@ def test_lockstep_same_content_over_zenoh_and_inproc(inproc_hashes, tmp_path):
     assert summary["agent_exit_status"] == dict.fromkeys(summary["agent_exit_status"], 0)
     assert json.loads((tmp_path / "config.json").read_text())["run"]["seed"] == 3
     assert summary["bus_hop_ms"]["n"] > 0 and "raw_hop_ms" not in summary
+
+
+def _mcap_messages(path: Path) -> list[tuple]:
+    """Every message of a run.mcap as (topic, schema, log time, publish time, sequence, sha256
+    of its data), sorted; the fates' sequence (their order of arrival) left out."""
+    with open(path, "rb") as f:
+        return sorted((channel.topic, schema.name, msg.log_time, msg.publish_time,
+                       None if channel.topic == "/channel/fates" else msg.sequence,
+                       hashlib.sha256(msg.data).hexdigest())
+                      for schema, channel, msg in make_reader(f).iter_messages(
+                          log_time_order=False))
+
+
+def test_run_mcap_holds_the_same_messages_over_zenoh_and_inproc(tmp_path):
+    """The Zenoh recorder gets most depth frames as digests (cpsnav.runtime.outbox); what it
+    writes is the in-process recorder's, frame for frame."""
+    messages = {}
+    for transport in ("inproc", "zenoh"):
+        summary = run(scenario(3, transport=transport), tmp_path / transport, status=False)
+        assert summary["status"] == "completed", summary["error"]
+        messages[transport] = _mcap_messages(tmp_path / transport / "run.mcap")
+    frames = [m for m in messages["zenoh"] if m[0] == "/sensor/frame"]
+    assert len(frames) == 16  # 91 frames in 3 s at 30 Hz, every 6th kept
+    assert messages["zenoh"] == messages["inproc"]
 
 
 def test_probes_time_a_raw_zenoh_hop_beside_every_bus_hop_and_change_nothing(inproc_hashes,
