@@ -172,7 +172,7 @@ class DepthCamera:
         hits = self._footprints(obstacles).cast(pose)
         col = self._column_s  # inf outside the column-covering obstacles' bins
         kernel, layout = _compiled()
-        v_full, blocks, rise = layout.layout(
+        v_full, blocks, rise, spans = layout.layout(
             hits.first, hits.count, hits.offset, hits.height, hits.s_near, hits.s_far,
             hits.s_in, hits.s_out, self._cos_bins, self.config.mount_height,
             self._tan_el_max, self._forward_margin, self._neg_slope, self._row_min_tan,
@@ -188,7 +188,7 @@ class DepthCamera:
                 normals.flags.writeable = False  # one compiled kernel for both kinds
         frame = kernel.render_metres if out.dtype == np.float32 else kernel.render_millimetres
         frame(out, self._dead_row(bound), self._floor_capped, self._inv_hnorm, self._bin, col,
-              v_full, blocks, rise, hits.s_in, hits.s_out, self._inv_rz, self._rows_up,
+              v_full, blocks, rise, spans, hits.s_in, hits.s_out, self._inv_rz, self._rows_up,
               normals, self._lo, self._hi)
         return out
 

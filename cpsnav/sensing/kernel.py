@@ -5,9 +5,10 @@ machine, later ones load it).
 Inputs (camera.py, layout.py and the cast, raycast.py, prepare them): per row the capped
 floor depth and 1 / r_z; per pixel the azimuth bin and 1 / |r_xy|; per bin the nearest s of
 the column-covering obstacles (inf where none) and the rows [0, v_full) they can reach; the
-obstacles drawn exactly, one row of `blocks` each (v0, v_face, v1, u0, u1, b0, b1, offset:
-their image rectangle, the first row that meets only the near face, their bins and where
-their s_in, s_out start in the cast's packed arrays) with their top's height above the
+obstacles drawn exactly, one row of `blocks` each (v0, v_face, v1, u0, u1, b0, b1, offset,
+span_row: their image rectangle, the first row that meets only the near face, their bins,
+where their s_in, s_out start in the cast's packed arrays and their first row of `spans`,
+the two column ranges each of their rows is drawn in) with their top's height above the
 camera (`rise`); standard normals per pixel (none: no noise); the range limits
 lo < z <= hi; `dead`: rows from it on are 0 whatever they show.
 Output: the frame in float32 metres or in uint16 millimetres, written into `out`.
@@ -29,14 +30,14 @@ ZERO = np.float32(0.0)
 
 
 @njit(cache=True, nogil=True)
-def render_metres(out, dead, floor, inv_hnorm, bins, column_s, v_full, blocks, rise, s_in,
-                  s_out, inv_rz, rows_up, normals, lo, hi):
+def render_metres(out, dead, floor, inv_hnorm, bins, column_s, v_full, blocks, rise, spans,
+                  s_in, s_out, inv_rz, rows_up, normals, lo, hi):
     """The frame in float32 metres into `out` (height x width)."""
     width = out.shape[1]
     for v in range(dead):
         row = out[v]
-        _row(row, v, floor, inv_hnorm, bins, column_s, v_full, blocks, rise, s_in, s_out,
-             inv_rz, rows_up)
+        _row(row, v, floor, inv_hnorm, bins, column_s, v_full, blocks, rise, spans, s_in,
+             s_out, inv_rz, rows_up)
         if normals.size > 0:
             noise = normals[v * width : (v + 1) * width]
             for u in range(width):
@@ -51,14 +52,14 @@ def render_metres(out, dead, floor, inv_hnorm, bins, column_s, v_full, blocks, r
 
 @njit(cache=True, nogil=True)
 def render_millimetres(out, dead, floor, inv_hnorm, bins, column_s, v_full, blocks, rise,
-                       s_in, s_out, inv_rz, rows_up, normals, lo, hi):
+                       spans, s_in, s_out, inv_rz, rows_up, normals, lo, hi):
     """The frame in uint16 millimetres into `out`: rint(z * 1000) (float32 product, ties to
     even, as camera.to_millimetres)."""
     width = out.shape[1]
     row = np.empty(width, np.float32)
     for v in range(dead):
-        _row(row, v, floor, inv_hnorm, bins, column_s, v_full, blocks, rise, s_in, s_out,
-             inv_rz, rows_up)
+        _row(row, v, floor, inv_hnorm, bins, column_s, v_full, blocks, rise, spans, s_in,
+             s_out, inv_rz, rows_up)
         mm = out[v]
         if normals.size > 0:
             noise = normals[v * width : (v + 1) * width]
@@ -82,8 +83,8 @@ def _millimetres(z, lo, hi):
 
 
 @njit(cache=True)
-def _row(row, v, floor, inv_hnorm, bins, column_s, v_full, blocks, rise, s_in, s_out, inv_rz,
-         rows_up):
+def _row(row, v, floor, inv_hnorm, bins, column_s, v_full, blocks, rise, spans, s_in, s_out,
+         inv_rz, rows_up):
     """Row v of the frame in metres into `row`, before the noise and the range test. (Rows
     and spans are taken as slices, so that every index is known not to be negative: numba
     then leaves out its wraparound select and the loops vectorize.)"""
@@ -96,22 +97,31 @@ def _row(row, v, floor, inv_hnorm, bins, column_s, v_full, blocks, rise, s_in, s
         v0, v_face, v1 = blocks[k, 0], blocks[k, 1], blocks[k, 2]
         if v < v0 or v >= v1:
             continue
-        u0, u1, b0, b1 = blocks[k, 3], blocks[k, 4], blocks[k, 5], blocks[k, 6]
-        n_bins, offset = b1 - b0, blocks[k, 7]
+        b0, b1, offset = blocks[k, 5], blocks[k, 6], blocks[k, 7]
         z_top = np.float32(rise[k] * inv_rz[v])  # the ray at the top's height
-        span, span_bins, span_inv_hnorm = row[u0:u1], bins_v[u0:u1], inv_hnorm_v[u0:u1]
-        near, far = s_in[offset : offset + n_bins], s_out[offset : offset + n_bins]
-        for i in range(u1 - u0):
-            b = span_bins[i] - b0
-            if b < 0 or b >= n_bins:
-                continue
-            z = near[b] * span_inv_hnorm[i]  # the near face
-            if v < v_face:  # a ray that may meet the roof or pass over the obstacle
-                if v < rows_up:  # upward: the near face if it reaches it below the top
-                    if z > z_top:
-                        z = INF
-                elif z_top > far[b] * span_inv_hnorm[i]:
-                    z = INF  # it comes down beyond the far edge: passes over
-                elif z_top > z:
-                    z = z_top  # it comes down onto the roof
-            span[i] = min(span[i], z)
+        near, far = s_in[offset : offset + b1 - b0], s_out[offset : offset + b1 - b0]
+        columns = spans[blocks[k, 8] + v - v0]
+        for part in range(2):
+            u0, u1 = columns[2 * part], columns[2 * part + 1]
+            _span(row[u0:u1], bins_v[u0:u1], inv_hnorm_v[u0:u1], near, far, b0, z_top,
+                  v < v_face, v < rows_up)
+
+
+@njit(cache=True, inline="always")
+def _span(span, span_bins, span_inv_hnorm, near, far, b0, z_top, roof, upward):
+    """One block in one range of a row's columns (layout.py's spans)."""
+    n_bins = near.size
+    for i in range(span.size):
+        b = span_bins[i] - b0
+        if b < 0 or b >= n_bins:
+            continue
+        z = near[b] * span_inv_hnorm[i]  # the near face
+        if roof:  # a ray that may meet the roof or pass over the obstacle
+            if upward:  # upward: the near face if it reaches it below the top
+                if z > z_top:
+                    z = INF
+            elif z_top > far[b] * span_inv_hnorm[i]:
+                z = INF  # it comes down beyond the far edge: passes over
+            elif z_top > z:
+                z = z_top  # it comes down onto the roof
+        span[i] = min(span[i], z)

@@ -5,8 +5,10 @@ Inputs: the frame's Hits (raycast.py), the cosine of each bin's azimuth, and the
 bounds per row and per column (camera.py; each negated where that makes it rise in v), the
 bins of each row from right to left.
 Output: the per-bin s of the column-covering obstacles (`column_s`, inf where none, written
-in place), the rows [0, v_full) they can reach, and the exact blocks as kernel.py takes them
-(v0, v_face, v1, u0, u1, b0, b1, offset) with each top's height above the camera.
+in place), the rows [0, v_full) they can reach, the exact blocks as kernel.py takes them
+(v0, v_face, v1, u0, u1, b0, b1, offset, span_row) with each top's height above the camera,
+and per row of each block the columns it is drawn in (`spans`: two ranges per row, from
+row span_row on).
 
 Each bound holds on its own; a block takes the tighter of two:
 - forward distances: each row's rays lie in one plane through the camera that holds its
@@ -21,6 +23,13 @@ Each bound holds on its own; a block takes the tighter of two:
 - horizontal distances s (s_near, s_far): per row the steepest ray and the farthest floor,
   per column of the block its outer ones. Tighter where an obstacle's columns hold few of
   its bins (towards the image's corners).
+Per row (our addition, `_spans`), the same forward-distance bounds per chunk of CHUNK bins
+narrow a block's columns to the bins whose rays may meet it below its top and nearer than
+the floor; and where a nearer block is wholly in front of it (in every bin they share, its
+s_in at least the nearer one's s_in and s_out) the columns in which every ray surely meets
+that nearer block's face are left out: there the farther one is never the nearest. So a row
+of low walls one behind the other (seen from above: drawn exactly) costs about one test per
+pixel, not one per wall. A column left out changes no pixel.
 """
 
 import math
@@ -30,32 +39,40 @@ from numba import njit
 
 FLOOR_MARGIN = 1 - 1e-6  # float32 rounding: a pixel left out shows the floor either way
 FACE_MARGIN = 1 + 1e-4  # far beyond float32 rounding
+CHUNK = 16  # bins per chunk of the per-row column bounds (`_spans`)
 
 
 @njit(cache=True)
 def layout(first, count, offset, height, s_near, s_far, s_in, s_out, cos_bins, mount_height,
            tan_el_max, margin, neg_slope, row_min_tan, row_max_floor_s, column_tan_el,
            column_floor_s, bin_rtl, column_s):
-    """(v_full, blocks, rise) of the obstacles in `first`..`s_out`; fills `column_s`."""
+    """(v_full, blocks, rise, spans) of the obstacles in `first`..`s_out`; fills `column_s`."""
     column_s[:] = math.inf
-    blocks = np.empty((first.size, 8), np.int64)
+    blocks = np.empty((first.size, 9), np.int64)
     rise = np.empty(first.size)
+    chunk_start = np.zeros(first.size + 1, np.int64)  # each obstacle's chunks, packed
+    for k in range(first.size):
+        chunk_start[k + 1] = chunk_start[k] + (count[k] + CHUNK - 1) // CHUNK
+    far_x = np.empty(chunk_start[-1])  # per chunk the largest x of s_out, the smallest of s_in
+    near_x = np.empty(chunk_start[-1])
     n_blocks, nearest_full, nearest_full_s = 0, math.inf, math.inf
     for k in range(first.size):
         if count[k] == 0:
             continue
         b0, b1, top = first[k], first[k] + count[k], height[k] - mount_height
         own_in = s_in[offset[k] : offset[k] + count[k]]
-        x_near, x_far = _forward_range(own_in, s_out[offset[k] : offset[k] + count[k]],
-                                       cos_bins[b0:b1])
         # Covers its columns if every pixel of its bins meets the near face below the top.
         worst = s_near[k] if tan_el_max <= 0 else s_far[k]  # the worst case of s_in
         if top >= tan_el_max * worst:  # (slices: indices known not negative, it vectorizes)
             columns = column_s[b0:b1]
             for j in range(count[k]):
                 columns[j] = min(columns[j], own_in[j])
-            nearest_full, nearest_full_s = min(nearest_full, x_near), min(nearest_full_s, s_near[k])
+            nearest_full = min(nearest_full, _forward_near(own_in, cos_bins[b0:b1]))
+            nearest_full_s = min(nearest_full_s, s_near[k])
             continue
+        chunks = slice(chunk_start[k], chunk_start[k + 1])
+        x_near, x_far = _forward_range(own_in, s_out[offset[k] : offset[k] + count[k]],
+                                       cos_bins[b0:b1], near_x[chunks], far_x[chunks])
         v0, v_face, v1 = _forward_rows(top, x_near, x_far, margin, mount_height, neg_slope)
         block = _exact_block(top, s_near[k], s_far[k], b0, b1, v0, v_face, v1, row_min_tan,
                              row_max_floor_s, bin_rtl, column_tan_el, column_floor_s)
@@ -63,24 +80,59 @@ def layout(first, count, offset, height, s_near, s_far, s_in, s_out, cos_bins, m
             for i in range(7):
                 blocks[n_blocks, i] = block[i]
             blocks[n_blocks, 7] = offset[k]
+            blocks[n_blocks, 8] = k  # (until _spans: the obstacle)
             rise[n_blocks] = top
             n_blocks += 1
     v_full = 0
     if nearest_full < math.inf:
         v_full = min(_rows_reaching(neg_slope, mount_height, nearest_full * (1 - margin)),
                      _last_row_reaching(row_max_floor_s, nearest_full_s))
-    return v_full, blocks[:n_blocks], rise[:n_blocks]
+    blocks, rise = blocks[:n_blocks], rise[:n_blocks]
+    spans = _spans(blocks, rise, s_near, chunk_start, near_x, far_x, s_in, s_out, margin,
+                   mount_height, neg_slope, bin_rtl)
+    return v_full, blocks, rise, spans
 
 
 @njit(cache=True)
-def _forward_range(own_in, own_out, cos_bins):
+def _forward_range(own_in, own_out, cos_bins, near_x, far_x):
     """The smallest forward distance at which the bins' centre rays enter, the largest at
-    which they leave (bins they miss: s_in = inf, s_out = -inf)."""
+    which they leave (bins they miss: s_in = inf, s_out = -inf); the same per chunk of
+    CHUNK bins into near_x, far_x. (Four running minima and maxima per chunk, not one: a
+    minimum does not depend on the order it is taken in, and four run at once.)"""
+    for c in range(near_x.size):
+        o = c * CHUNK
+        n0 = n1 = n2 = n3 = math.inf
+        f0 = f1 = f2 = f3 = -math.inf
+        if o + CHUNK <= own_in.size:
+            for j in range(o, o + CHUNK, 4):
+                n0, f0 = min(n0, own_in[j] * cos_bins[j]), max(f0, own_out[j] * cos_bins[j])
+                n1 = min(n1, own_in[j + 1] * cos_bins[j + 1])
+                f1 = max(f1, own_out[j + 1] * cos_bins[j + 1])
+                n2 = min(n2, own_in[j + 2] * cos_bins[j + 2])
+                f2 = max(f2, own_out[j + 2] * cos_bins[j + 2])
+                n3 = min(n3, own_in[j + 3] * cos_bins[j + 3])
+                f3 = max(f3, own_out[j + 3] * cos_bins[j + 3])
+        else:
+            for j in range(o, own_in.size):
+                n0, f0 = min(n0, own_in[j] * cos_bins[j]), max(f0, own_out[j] * cos_bins[j])
+        near_x[c], far_x[c] = min(min(n0, n1), min(n2, n3)), max(max(f0, f1), max(f2, f3))
     x_near, x_far = math.inf, -math.inf
-    for j in range(own_in.size):
-        x_near = min(x_near, own_in[j] * cos_bins[j])
-        x_far = max(x_far, own_out[j] * cos_bins[j])
+    for c in range(near_x.size):
+        x_near, x_far = min(x_near, near_x[c]), max(x_far, far_x[c])
     return x_near, x_far
+
+
+@njit(cache=True)
+def _forward_near(own_in, cos_bins):
+    """The smallest forward distance at which the bins' centre rays enter (_forward_range)."""
+    n0 = n1 = n2 = n3 = math.inf
+    full = own_in.size - own_in.size % 4
+    for j in range(0, full, 4):
+        n0, n1 = min(n0, own_in[j] * cos_bins[j]), min(n1, own_in[j + 1] * cos_bins[j + 1])
+        n2, n3 = min(n2, own_in[j + 2] * cos_bins[j + 2]), min(n3, own_in[j + 3] * cos_bins[j + 3])
+    for j in range(full, own_in.size):
+        n0 = min(n0, own_in[j] * cos_bins[j])
+    return min(min(n0, n1), min(n2, n3))
 
 
 @njit(cache=True)
@@ -169,3 +221,163 @@ def _columns(bin_rtl, b0, b1, v0, v1):
     j0_a, j1_a = np.searchsorted(bin_rtl[v0], b0), np.searchsorted(bin_rtl[v0], b1)
     j0_b, j1_b = np.searchsorted(bin_rtl[v1 - 1], b0), np.searchsorted(bin_rtl[v1 - 1], b1)
     return max(width - max(j1_a, j1_b) - 1, 0), min(width - min(j0_a, j0_b) + 1, width)
+
+
+@njit(cache=True)
+def _spans(blocks, rise, s_near, chunk_start, near_x, far_x, s_in, s_out, margin,
+           mount_height, neg_slope, bin_rtl):
+    """Per row of each block, the columns it is drawn in: two ranges (u0, u1, u2, u3) per
+    row, the block's rows at span_row (set into blocks[:, 8], which holds the obstacle
+    until then). The blocks are taken nearest s_near first; each one's shadow (`_shadow`)
+    leaves columns out of the next one's rows if that one lies wholly behind it."""
+    height = neg_slope.size
+    row_of = np.empty(blocks.shape[0] + 1, np.int64)
+    row_of[0] = 0
+    for i in range(blocks.shape[0]):
+        row_of[i + 1] = row_of[i] + blocks[i, 2] - blocks[i, 0]
+    spans = np.empty((row_of[-1], 4), np.int64)
+    order = np.argsort(s_near[blocks[:, 8]], kind="mergesort")  # ties: the cast's order
+    shadow = np.zeros((height, 2), np.int64)  # the previous block's, per row (empty: 0, 0)
+    behind = False  # whether the block lies wholly behind the previous one
+    for i in range(order.size):
+        k = order[i]
+        v0, v_face, v1, u0, u1, b0, b1 = blocks[k, 0], blocks[k, 1], blocks[k, 2], blocks[k, 3], \
+            blocks[k, 4], blocks[k, 5], blocks[k, 6]
+        chunks = slice(chunk_start[blocks[k, 8]], chunk_start[blocks[k, 8] + 1])
+        _rows(spans[row_of[k] : row_of[k + 1]], v0, v_face, u0, u1, b0, b1, rise[k],
+              near_x[chunks], far_x[chunks], shadow if behind else shadow[:0], margin,
+              mount_height, neg_slope, bin_rtl)
+        behind = False
+        if i + 1 < order.size:
+            n = order[i + 1]
+            behind = _wholly_behind(blocks[n], blocks[k], s_in, s_out)
+            if behind:
+                shadow[:] = 0
+                _shadow(shadow[v0:v1], v0, v_face, b0, b1, rise[k], near_x[chunks], margin,
+                        neg_slope, bin_rtl)
+    for i in range(blocks.shape[0]):
+        blocks[i, 8] = row_of[i]
+    return spans
+
+
+@njit(cache=True)
+def _rows(spans, v0, v_face, u0, u1, b0, b1, rise, near_x, far_x, shadow, margin,
+          mount_height, neg_slope, bin_rtl):
+    """The columns of rows [v0, v0 + len(spans)) of one block (`_spans`) into `spans`: in
+    [u0, u1), those of the chunks whose rays may meet the block below its top (a row above
+    v_face: a chunk whose largest x of s_out, by the margin, reaches the row's x at the
+    top's height) and nearer than the floor (its smallest x of s_in, by the margin, before
+    the row's floor), the columns in `shadow` (per row; none if empty) left out."""
+    n, grow, shrink = near_x.size, 1 + margin, 1 - margin
+    width = bin_rtl.shape[1]
+    # Running bounds: chunks [0, c] hold a far_x of at least top_lo[c], [c, n) top_hi[c];
+    # chunks [0, c] a near_x of at most floor_lo[c], [c, n) floor_hi[c].
+    top_lo, top_hi = np.empty(n), np.empty(n)
+    floor_lo, floor_hi = np.empty(n), np.empty(n)
+    top_lo[0], floor_lo[0] = far_x[0], near_x[0]
+    for c in range(1, n):
+        top_lo[c], floor_lo[c] = max(top_lo[c - 1], far_x[c]), min(floor_lo[c - 1], near_x[c])
+    top_hi[n - 1], floor_hi[n - 1] = far_x[n - 1], near_x[n - 1]
+    for c in range(n - 2, -1, -1):
+        top_hi[c], floor_hi[c] = max(top_hi[c + 1], far_x[c]), min(floor_hi[c + 1], near_x[c])
+    # Chunks [top_a, top_b) can meet the top (they widen down the rows), [floor_a, floor_b)
+    # lie nearer than the floor (they narrow).
+    top_a, top_b, floor_a, floor_b = n, 0, 0, n
+    j0 = j1 = -1  # where the last row's chunk columns were found (bin_rtl's order)
+    for r in range(spans.shape[0]):
+        v = v0 + r
+        slope = neg_slope[v]
+        a, b = 0, n
+        if slope > 0:  # a downward row
+            if v < v_face and rise < 0:
+                x_top = -rise / slope
+                while top_a > 0 and top_lo[top_a - 1] * grow >= x_top:
+                    top_a -= 1
+                while top_b < n and top_hi[top_b] * grow >= x_top:
+                    top_b += 1
+                a, b = top_a, top_b
+            x_floor = mount_height / slope
+            while floor_a < n and not floor_lo[floor_a] * shrink < x_floor:
+                floor_a += 1
+            while floor_b > 0 and not floor_hi[floor_b - 1] * shrink < x_floor:
+                floor_b -= 1
+            a, b = max(a, floor_a), min(b, floor_b)
+        c0, c1 = u0, u0
+        if a < b:  # the chunks' columns (bins rise right to left)
+            row = bin_rtl[v]
+            j0 = _lower_bound(row, b0 + a * CHUNK, j0)
+            j1 = _lower_bound(row, min(b0 + b * CHUNK, b1), j1)
+            c0, c1 = max(u0, width - j1), min(u1, width - j0)
+        s0, s1 = (shadow[v, 0], shadow[v, 1]) if shadow.size else (c1, c1)
+        if s0 >= s1:
+            s0, s1 = c1, c1
+        spans[r, 0], spans[r, 1] = c0, max(c0, min(c1, s0))
+        spans[r, 2], spans[r, 3] = min(c1, max(c0, s1)), c1
+
+
+@njit(cache=True)
+def _shadow(shadow, v0, v_face, b0, b1, rise, near_x, margin, neg_slope, bin_rtl):
+    """Per row of one block (rows [v0, v0 + len(shadow))), the columns (u0, u1) whose every
+    ray meets its near face below its top: rows from v_face on, every bin it hits; above
+    them, in a downward row, the chunks whose smallest x of s_in, by the margin, lies
+    beyond the row's x at the top's height, around the chunk where that x is largest. (Its
+    face, below its top: neither the roof nor over it, where its s_out is at least its s_in,
+    as _wholly_behind checks.)"""
+    n, shrink = near_x.size, 1 - margin
+    width = bin_rtl.shape[1]
+    peak = np.argmax(near_x)
+    # Chunks [c, peak] hold a near_x of at least left[c], [peak, c] right[c].
+    left, right = np.empty(n), np.empty(n)
+    left[peak] = right[peak] = near_x[peak]
+    for c in range(peak - 1, -1, -1):
+        left[c] = min(left[c + 1], near_x[c])
+    for c in range(peak + 1, n):
+        right[c] = min(right[c - 1], near_x[c])
+    a, b = peak + 1, peak  # chunks [a, b): widen down the rows
+    j0 = j1 = -1  # where the last row's columns were found (bin_rtl's order)
+    for r in range(shadow.shape[0]):
+        v = v0 + r
+        slope = neg_slope[v]
+        if v >= v_face:
+            a, b = 0, n
+        elif rise < 0 and slope > 0:
+            x_top = -rise / slope
+            while a > 0 and left[a - 1] * shrink >= x_top:
+                a -= 1
+            while b < n and right[b] * shrink >= x_top:
+                b += 1
+        if a < b:
+            row = bin_rtl[v]
+            j0 = _lower_bound(row, b0 + a * CHUNK, j0)
+            j1 = _lower_bound(row, min(b0 + b * CHUNK, b1), j1)
+            shadow[r, 0], shadow[r, 1] = width - j1, width - j0
+
+
+@njit(cache=True)
+def _wholly_behind(far_block, near_block, s_in, s_out):
+    """Whether, in every bin the two blocks share, the far one's s_in is at least the near
+    one's s_in and s_out, and the near one's s_out at least its s_in (so a ray meeting the
+    near face below its top meets nothing nearer of the far one)."""
+    b0, b1 = max(far_block[5], near_block[5]), min(far_block[6], near_block[6])
+    if b0 >= b1:
+        return False
+    far_in = s_in[far_block[7] + b0 - far_block[5] : far_block[7] + b1 - far_block[5]]
+    near_in = s_in[near_block[7] + b0 - near_block[5] : near_block[7] + b1 - near_block[5]]
+    near_out = s_out[near_block[7] + b0 - near_block[5] : near_block[7] + b1 - near_block[5]]
+    bad = 0
+    for j in range(far_in.size):
+        bad += (far_in[j] < near_out[j]) | (far_in[j] < near_in[j]) | (near_out[j] < near_in[j])
+    return bad == 0
+
+
+@njit(cache=True)
+def _lower_bound(row, x, j):
+    """The first index of the sorted `row` holding at least x (its size if none), walked to
+    from j (the last row's: a bound moves by a few columns from row to row; j < 0: none)."""
+    if j < 0:
+        return np.searchsorted(row, x)
+    while j > 0 and row[j - 1] >= x:
+        j -= 1
+    while j < row.size and row[j] < x:
+        j += 1
+    return j

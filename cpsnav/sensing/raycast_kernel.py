@@ -122,12 +122,20 @@ def _polygon_spans(scaled, n_front, cos_j, sin_j, entry, s_out):
 
 @njit(cache=True, error_model="numpy")
 def _pack(entry, s_in):
-    """s_in in float32 from `entry`; returns its smallest (float64) value."""
-    near = math.inf
-    for j in range(entry.size):
+    """s_in in float32 from `entry`; returns its smallest (float64) value. (Four running
+    minima, not one: a minimum does not depend on the order it is taken in, and four run at
+    once.)"""
+    n0 = n1 = n2 = n3 = math.inf
+    full = entry.size - entry.size % 4
+    for j in range(0, full, 4):
+        s_in[j], s_in[j + 1], s_in[j + 2], s_in[j + 3] = entry[j], entry[j + 1], entry[j + 2], \
+            entry[j + 3]
+        n0, n1 = min(n0, entry[j]), min(n1, entry[j + 1])
+        n2, n3 = min(n2, entry[j + 2]), min(n3, entry[j + 3])
+    for j in range(full, entry.size):
         s_in[j] = entry[j]
-        near = min(near, entry[j])
-    return near
+        n0 = min(n0, entry[j])
+    return min(min(n0, n1), min(n2, n3))
 
 
 @njit(cache=True, error_model="numpy")
