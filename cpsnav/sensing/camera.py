@@ -106,6 +106,10 @@ class DepthCamera:
         # Bins rise right to left along each row; lines of equal azimuth are straight in the
         # image (vertical world lines), so a bin range's columns are widest at the end rows.
         self._bin_rtl = np.ascontiguousarray(self._bin[:, ::-1])
+        # A row's columns whose bin is at least B: u <= cx - fx r_x tan(the lower edge of
+        # B) (layout.py's spans: within a column of it, as they take it).
+        edges = self._grid.start + (np.arange(azimuth_bins + 1) - 0.5) * self._grid.step
+        self._columns_of = (float(config.cx), config.fx * rx[:, 0], np.tan(edges))
         self._lo = np.nextafter(np.float32(config.min_range), np.float32(0))  # keep min_range
         self._hi = np.float32(config.max_range)
         self._column_s = np.full(azimuth_bins, np.inf, dtype=np.float32)
@@ -177,7 +181,7 @@ class DepthCamera:
             hits.s_in, hits.s_out, self._cos_bins, self.config.mount_height,
             self._tan_el_max, self._forward_margin, self._neg_slope, self._row_min_tan,
             self._row_max_floor_s, self._column_tan_el, self._column_floor_s, self._bin_rtl,
-            col)
+            self._columns_of, col)
         normals, bound = NO_NORMALS, 0.0  # bound: the largest |normal| the source can give
         if rng is not None and self.config.noise:
             n = out.size

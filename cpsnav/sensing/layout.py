@@ -45,7 +45,7 @@ CHUNK = 16  # bins per chunk of the per-row column bounds (`_spans`)
 @njit(cache=True)
 def layout(first, count, offset, height, s_near, s_far, s_in, s_out, cos_bins, mount_height,
            tan_el_max, margin, neg_slope, row_min_tan, row_max_floor_s, column_tan_el,
-           column_floor_s, bin_rtl, column_s):
+           column_floor_s, bin_rtl, columns_of, column_s):
     """(v_full, blocks, rise, spans) of the obstacles in `first`..`s_out`; fills `column_s`."""
     column_s[:] = math.inf
     blocks = np.empty((first.size, 9), np.int64)
@@ -89,7 +89,7 @@ def layout(first, count, offset, height, s_near, s_far, s_in, s_out, cos_bins, m
                      _last_row_reaching(row_max_floor_s, nearest_full_s))
     blocks, rise = blocks[:n_blocks], rise[:n_blocks]
     spans = _spans(blocks, rise, s_near, chunk_start, near_x, far_x, s_in, s_out, margin,
-                   mount_height, neg_slope, bin_rtl)
+                   mount_height, neg_slope, columns_of)
     return v_full, blocks, rise, spans
 
 
@@ -225,7 +225,7 @@ def _columns(bin_rtl, b0, b1, v0, v1):
 
 @njit(cache=True)
 def _spans(blocks, rise, s_near, chunk_start, near_x, far_x, s_in, s_out, margin,
-           mount_height, neg_slope, bin_rtl):
+           mount_height, neg_slope, columns_of):
     """Per row of each block, the columns it is drawn in: two ranges (u0, u1, u2, u3) per
     row, the block's rows at span_row (set into blocks[:, 8], which holds the obstacle
     until then). The blocks are taken nearest s_near first; each one's shadow (`_shadow`)
@@ -238,6 +238,10 @@ def _spans(blocks, rise, s_near, chunk_start, near_x, far_x, s_in, s_out, margin
     spans = np.empty((row_of[-1], 4), np.int64)
     order = np.argsort(s_near[blocks[:, 8]], kind="mergesort")  # ties: the cast's order
     shadow = np.zeros((height, 2), np.int64)  # the previous block's, per row (empty: 0, 0)
+    most = 0
+    for i in range(blocks.shape[0]):
+        most = max(most, chunk_start[blocks[i, 8] + 1] - chunk_start[blocks[i, 8]])
+    work = np.empty((4, most))  # the running bounds of _rows and _shadow
     behind = False  # whether the block lies wholly behind the previous one
     for i in range(order.size):
         k = order[i]
@@ -246,15 +250,16 @@ def _spans(blocks, rise, s_near, chunk_start, near_x, far_x, s_in, s_out, margin
         chunks = slice(chunk_start[blocks[k, 8]], chunk_start[blocks[k, 8] + 1])
         _rows(spans[row_of[k] : row_of[k + 1]], v0, v_face, u0, u1, b0, b1, rise[k],
               near_x[chunks], far_x[chunks], shadow if behind else shadow[:0], margin,
-              mount_height, neg_slope, bin_rtl)
+              mount_height, neg_slope, columns_of, work)
         behind = False
-        if i + 1 < order.size:
+        if i + 1 < order.size:  # the rows both have
             n = order[i + 1]
-            behind = _wholly_behind(blocks[n], blocks[k], s_in, s_out)
+            r0, r1 = max(v0, blocks[n, 0]), min(v1, blocks[n, 2])
+            behind = r0 < r1 and _wholly_behind(blocks[n], blocks[k], s_in, s_out)
             if behind:
-                shadow[:] = 0
-                _shadow(shadow[v0:v1], v0, v_face, b0, b1, rise[k], near_x[chunks], margin,
-                        neg_slope, bin_rtl)
+                shadow[blocks[n, 0] : blocks[n, 2]] = 0
+                _shadow(shadow[r0:r1], r0, v_face, b0, b1, rise[k], near_x[chunks], margin,
+                        neg_slope, columns_of, work)
     for i in range(blocks.shape[0]):
         blocks[i, 8] = row_of[i]
     return spans
@@ -262,18 +267,17 @@ def _spans(blocks, rise, s_near, chunk_start, near_x, far_x, s_in, s_out, margin
 
 @njit(cache=True)
 def _rows(spans, v0, v_face, u0, u1, b0, b1, rise, near_x, far_x, shadow, margin,
-          mount_height, neg_slope, bin_rtl):
+          mount_height, neg_slope, columns_of, work):
     """The columns of rows [v0, v0 + len(spans)) of one block (`_spans`) into `spans`: in
     [u0, u1), those of the chunks whose rays may meet the block below its top (a row above
     v_face: a chunk whose largest x of s_out, by the margin, reaches the row's x at the
     top's height) and nearer than the floor (its smallest x of s_in, by the margin, before
     the row's floor), the columns in `shadow` (per row; none if empty) left out."""
     n, grow, shrink = near_x.size, 1 + margin, 1 - margin
-    width = bin_rtl.shape[1]
+    cx, scale, tan_edge = columns_of
     # Running bounds: chunks [0, c] hold a far_x of at least top_lo[c], [c, n) top_hi[c];
     # chunks [0, c] a near_x of at most floor_lo[c], [c, n) floor_hi[c].
-    top_lo, top_hi = np.empty(n), np.empty(n)
-    floor_lo, floor_hi = np.empty(n), np.empty(n)
+    top_lo, top_hi, floor_lo, floor_hi = work[0, :n], work[1, :n], work[2, :n], work[3, :n]
     top_lo[0], floor_lo[0] = far_x[0], near_x[0]
     for c in range(1, n):
         top_lo[c], floor_lo[c] = max(top_lo[c - 1], far_x[c]), min(floor_lo[c - 1], near_x[c])
@@ -283,7 +287,6 @@ def _rows(spans, v0, v_face, u0, u1, b0, b1, rise, near_x, far_x, shadow, margin
     # Chunks [top_a, top_b) can meet the top (they widen down the rows), [floor_a, floor_b)
     # lie nearer than the floor (they narrow).
     top_a, top_b, floor_a, floor_b = n, 0, 0, n
-    j0 = j1 = -1  # where the last row's chunk columns were found (bin_rtl's order)
     for r in range(spans.shape[0]):
         v = v0 + r
         slope = neg_slope[v]
@@ -303,11 +306,11 @@ def _rows(spans, v0, v_face, u0, u1, b0, b1, rise, near_x, far_x, shadow, margin
                 floor_b -= 1
             a, b = max(a, floor_a), min(b, floor_b)
         c0, c1 = u0, u0
-        if a < b:  # the chunks' columns (bins rise right to left)
-            row = bin_rtl[v]
-            j0 = _lower_bound(row, b0 + a * CHUNK, j0)
-            j1 = _lower_bound(row, min(b0 + b * CHUNK, b1), j1)
-            c0, c1 = max(u0, width - j1), min(u1, width - j0)
+        if a < b:  # the chunks' columns (bins rise right to left), a column wider each side
+            c0 = _columns_below(cx, scale[v], tan_edge[min(b0 + b * CHUNK, b1)]) - 1
+            c1 = _columns_below(cx, scale[v], tan_edge[b0 + a * CHUNK]) + 1
+            c0 = min(max(u0, c0), u1)
+            c1 = max(min(u1, c1), c0)
         s0, s1 = (shadow[v, 0], shadow[v, 1]) if shadow.size else (c1, c1)
         if s0 >= s1:
             s0, s1 = c1, c1
@@ -316,7 +319,7 @@ def _rows(spans, v0, v_face, u0, u1, b0, b1, rise, near_x, far_x, shadow, margin
 
 
 @njit(cache=True)
-def _shadow(shadow, v0, v_face, b0, b1, rise, near_x, margin, neg_slope, bin_rtl):
+def _shadow(shadow, v0, v_face, b0, b1, rise, near_x, margin, neg_slope, columns_of, work):
     """Per row of one block (rows [v0, v0 + len(shadow))), the columns (u0, u1) whose every
     ray meets its near face below its top: rows from v_face on, every bin it hits; above
     them, in a downward row, the chunks whose smallest x of s_in, by the margin, lies
@@ -324,17 +327,16 @@ def _shadow(shadow, v0, v_face, b0, b1, rise, near_x, margin, neg_slope, bin_rtl
     face, below its top: neither the roof nor over it, where its s_out is at least its s_in,
     as _wholly_behind checks.)"""
     n, shrink = near_x.size, 1 - margin
-    width = bin_rtl.shape[1]
+    cx, scale, tan_edge = columns_of
     peak = np.argmax(near_x)
     # Chunks [c, peak] hold a near_x of at least left[c], [peak, c] right[c].
-    left, right = np.empty(n), np.empty(n)
+    left, right = work[0, :n], work[1, :n]
     left[peak] = right[peak] = near_x[peak]
     for c in range(peak - 1, -1, -1):
         left[c] = min(left[c + 1], near_x[c])
     for c in range(peak + 1, n):
         right[c] = min(right[c - 1], near_x[c])
     a, b = peak + 1, peak  # chunks [a, b): widen down the rows
-    j0 = j1 = -1  # where the last row's columns were found (bin_rtl's order)
     for r in range(shadow.shape[0]):
         v = v0 + r
         slope = neg_slope[v]
@@ -346,11 +348,9 @@ def _shadow(shadow, v0, v_face, b0, b1, rise, near_x, margin, neg_slope, bin_rtl
                 a -= 1
             while b < n and right[b] * shrink >= x_top:
                 b += 1
-        if a < b:
-            row = bin_rtl[v]
-            j0 = _lower_bound(row, b0 + a * CHUNK, j0)
-            j1 = _lower_bound(row, min(b0 + b * CHUNK, b1), j1)
-            shadow[r, 0], shadow[r, 1] = width - j1, width - j0
+        if a < b:  # the chunks' columns, a column narrower each side
+            shadow[r, 0] = _columns_below(cx, scale[v], tan_edge[min(b0 + b * CHUNK, b1)]) + 1
+            shadow[r, 1] = _columns_below(cx, scale[v], tan_edge[b0 + a * CHUNK]) - 1
 
 
 @njit(cache=True)
@@ -370,14 +370,9 @@ def _wholly_behind(far_block, near_block, s_in, s_out):
     return bad == 0
 
 
-@njit(cache=True)
-def _lower_bound(row, x, j):
-    """The first index of the sorted `row` holding at least x (its size if none), walked to
-    from j (the last row's: a bound moves by a few columns from row to row; j < 0: none)."""
-    if j < 0:
-        return np.searchsorted(row, x)
-    while j > 0 and row[j - 1] >= x:
-        j -= 1
-    while j < row.size and row[j] < x:
-        j += 1
-    return j
+@njit(cache=True, inline="always")
+def _columns_below(cx, scale, tan_edge):
+    """The first column (from the left) of a row whose bin lies below B, from the row's
+    fx r_x (`scale`) and the tangent of B's lower edge: one right of cx - scale tan_edge.
+    Exact but for float rounding, far below a column: the callers widen by one."""
+    return math.floor(cx - scale * tan_edge) + 1
