@@ -423,3 +423,49 @@ def test_numba_loads_only_where_frames_are_rendered():
                           text=True, check=False, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["False", "True"]
+
+
+LOW_ROWS = {  # obstacles one behind the other, below the camera: drawn exactly, per row spans
+    "diagonal walls": [Wall(start=(0.5 + 0.3 * k, -3.0), end=(2.5 + 0.3 * k, 3.0), height=0.3)
+                       for k in range(10)],
+    "walls across": [Wall(start=(0.6 + 0.35 * k, -3.0), end=(0.6 + 0.35 * k, 3.0), height=0.3)
+                     for k in range(10)],
+    "overlapping boxes": [Box(center=(0.8 + 0.3 * k, 0.1 * k), size=(0.5, 3.0), yaw_deg=20.0,
+                              height=0.1 + 0.03 * k) for k in range(10)],
+    "steps": [Box(center=(0.8 + 0.3 * k, 0.0), size=(0.3, 4.0), height=0.04 * (k + 1))
+              for k in range(10)],
+    "mixed": [Cylinder(center=(0.8 + 0.35 * k, 0.3 * math.sin(k)), radius=0.15, height=0.2)
+              for k in range(5)] + [Wall(start=(1.0, -1.0), end=(3.0, 2.0), height=0.35),
+                                    Box(center=(2.5, -0.5), size=(0.4, 0.4))],
+}
+
+
+@pytest.mark.parametrize("tilt", [30.0, 5.0, 0.0])
+@pytest.mark.parametrize("scene", sorted(LOW_ROWS))
+def test_spans_leave_out_no_pixel_that_shows(scene, tilt, monkeypatch):
+    # layout.py narrows each exactly drawn obstacle's rows to spans of columns (and leaves out
+    # those hidden behind a nearer one's face): the same frame, bit for bit, as the per-pixel
+    # test over each obstacle's whole image rectangle.
+    from cpsnav.sensing import layout
+
+    cfg = CFG.model_copy(update={"tilt_deg": tilt})
+    obstacles = LOW_ROWS[scene]
+    poses = [(0.0, 0.0, 0.0), (0.2, -0.1, 0.3), (-0.3, 0.2, -0.5)]
+    narrowed = [DepthCamera(cfg).render(p, obstacles) for p in poses]
+    tested = []
+    spans_of = layout.layout
+
+    def whole_rectangles(*args):
+        v_full, blocks, rise, spans = spans_of(*args)
+        in_spans = ((spans[:, 1] - spans[:, 0]) + (spans[:, 3] - spans[:, 2])).sum()
+        in_rectangles = ((blocks[:, 2] - blocks[:, 0]) * (blocks[:, 4] - blocks[:, 3])).sum()
+        tested.append((in_spans, in_rectangles))
+        for v0, _, v1, u0, u1, *_, row in blocks:
+            spans[row : row + v1 - v0] = (u0, u1, u1, u1)
+        return v_full, blocks, rise, spans
+
+    monkeypatch.setattr(layout, "layout", whole_rectangles)
+    for pose, frame in zip(poses, narrowed, strict=True):
+        assert np.array_equal(frame, DepthCamera(cfg).render(pose, obstacles))
+    if scene == "diagonal walls" and tilt == 30.0:  # the benchmark's stress scene
+        assert all(0 < spans < rectangles / 4 for spans, rectangles in tested)  # pixels tested

@@ -25,9 +25,9 @@ Each bound holds on its own; a block takes the tighter of two:
   its bins (towards the image's corners).
 Per row (our addition, `_spans`), the same forward-distance bounds per chunk of CHUNK bins
 narrow a block's columns to the bins whose rays may meet it below its top and nearer than
-the floor; and where a nearer block is wholly in front of it (in every bin they share, its
-s_in at least the nearer one's s_in and s_out) the columns in which every ray surely meets
-that nearer block's face are left out: there the farther one is never the nearest. So a row
+the floor; and where a nearer block is in front of it (in every bin they share, its s_in at
+least the nearer one's) the columns in which every ray surely meets that nearer block's
+face are left out: there the farther one is never the nearest. So a row
 of low walls one behind the other (seen from above: drawn exactly) costs about one test per
 pixel, not one per wall. A column left out changes no pixel.
 """
@@ -356,8 +356,8 @@ def _shadow(shadow, v0, v_face, b0, b1, rise, near_x, margin, neg_slope, columns
 @njit(cache=True)
 def _wholly_behind(far_block, near_block, s_in, s_out):
     """Whether, in every bin the two blocks share, the far one's s_in is at least the near
-    one's s_in and s_out, and the near one's s_out at least its s_in (so a ray meeting the
-    near face below its top meets nothing nearer of the far one)."""
+    one's, and the near one's s_out at least its s_in (so a ray meeting the near face below
+    its top meets it there, not over it, and nothing nearer of the far one)."""
     b0, b1 = max(far_block[5], near_block[5]), min(far_block[6], near_block[6])
     if b0 >= b1:
         return False
@@ -366,7 +366,7 @@ def _wholly_behind(far_block, near_block, s_in, s_out):
     near_out = s_out[near_block[7] + b0 - near_block[5] : near_block[7] + b1 - near_block[5]]
     bad = 0
     for j in range(far_in.size):
-        bad += (far_in[j] < near_out[j]) | (far_in[j] < near_in[j]) | (near_out[j] < near_in[j])
+        bad += (far_in[j] < near_in[j]) | (near_out[j] < near_in[j])
     return bad == 0
 
 
