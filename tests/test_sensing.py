@@ -461,7 +461,8 @@ def test_spans_leave_out_no_pixel_that_shows(scene, tilt, monkeypatch):
         in_rectangles = ((blocks[:, 2] - blocks[:, 0]) * (blocks[:, 4] - blocks[:, 3])).sum()
         tested.append((in_spans, in_rectangles))
         for v0, _, v1, u0, u1, *_, row in blocks:
-            spans[row : row + v1 - v0] = (u0, u1, u1, u1)
+            if row >= 0:  # (-1: a narrow block, drawn in its whole rectangle anyway)
+                spans[row : row + v1 - v0] = (u0, u1, u1, u1)
         return v_full, blocks, rise, spans
 
     monkeypatch.setattr(layout, "layout", whole_rectangles)

@@ -8,9 +8,9 @@ the column-covering obstacles (inf where none) and the rows [0, v_full) they can
 obstacles drawn exactly, one row of `blocks` each (v0, v_face, v1, u0, u1, b0, b1, offset,
 span_row: their image rectangle, the first row that meets only the near face, their bins,
 where their s_in, s_out start in the cast's packed arrays and their first row of `spans`,
-the two column ranges each of their rows is drawn in) with their top's height above the
-camera (`rise`); standard normals per pixel (none: no noise); the range limits
-lo < z <= hi; `dead`: rows from it on are 0 whatever they show.
+the two column ranges each of their rows is drawn in; -1: the whole rectangle) with their
+top's height above the camera (`rise`); standard normals per pixel (none: no noise); the
+range limits lo < z <= hi; `dead`: rows from it on are 0 whatever they show.
 Output: the frame in float32 metres or in uint16 millimetres, written into `out`.
 One row at a time in a buffer of one row: the frame is one pass over memory. Float32 IEEE
 operations in a fixed order, no fastmath, one thread: a frame depends neither on the CPU's
@@ -98,30 +98,27 @@ def _row(row, v, floor, inv_hnorm, bins, column_s, v_full, blocks, rise, spans, 
         if v < v0 or v >= v1:
             continue
         b0, b1, offset = blocks[k, 5], blocks[k, 6], blocks[k, 7]
+        n_bins = b1 - b0
         z_top = np.float32(rise[k] * inv_rz[v])  # the ray at the top's height
-        near, far = s_in[offset : offset + b1 - b0], s_out[offset : offset + b1 - b0]
-        columns = spans[blocks[k, 8] + v - v0]
-        for part in range(2):
-            u0, u1 = columns[2 * part], columns[2 * part + 1]
-            _span(row[u0:u1], bins_v[u0:u1], inv_hnorm_v[u0:u1], near, far, b0, z_top,
-                  v < v_face, v < rows_up)
-
-
-@njit(cache=True, inline="always")
-def _span(span, span_bins, span_inv_hnorm, near, far, b0, z_top, roof, upward):
-    """One block in one range of a row's columns (layout.py's spans)."""
-    n_bins = near.size
-    for i in range(span.size):
-        b = span_bins[i] - b0
-        if b < 0 or b >= n_bins:
-            continue
-        z = near[b] * span_inv_hnorm[i]  # the near face
-        if roof:  # a ray that may meet the roof or pass over the obstacle
-            if upward:  # upward: the near face if it reaches it below the top
-                if z > z_top:
-                    z = INF
-            elif z_top > far[b] * span_inv_hnorm[i]:
-                z = INF  # it comes down beyond the far edge: passes over
-            elif z_top > z:
-                z = z_top  # it comes down onto the roof
-        span[i] = min(span[i], z)
+        near, far = s_in[offset : offset + n_bins], s_out[offset : offset + n_bins]
+        if blocks[k, 8] < 0:  # narrow: its whole rectangle
+            columns = blocks[k, 3:5]
+        else:  # its spans (layout.py)
+            columns = spans[blocks[k, 8] + v - v0]
+        for part in range(0, columns.size, 2):
+            u0, u1 = columns[part], columns[part + 1]
+            span, span_bins, span_inv_hnorm = row[u0:u1], bins_v[u0:u1], inv_hnorm_v[u0:u1]
+            for i in range(u1 - u0):
+                b = span_bins[i] - b0
+                if b < 0 or b >= n_bins:
+                    continue
+                z = near[b] * span_inv_hnorm[i]  # the near face
+                if v < v_face:  # a ray that may meet the roof or pass over the obstacle
+                    if v < rows_up:  # upward: the near face if it reaches it below the top
+                        if z > z_top:
+                            z = INF
+                    elif z_top > far[b] * span_inv_hnorm[i]:
+                        z = INF  # it comes down beyond the far edge: passes over
+                    elif z_top > z:
+                        z = z_top  # it comes down onto the roof
+                span[i] = min(span[i], z)

@@ -8,7 +8,7 @@ Output: the per-bin s of the column-covering obstacles (`column_s`, inf where no
 in place), the rows [0, v_full) they can reach, the exact blocks as kernel.py takes them
 (v0, v_face, v1, u0, u1, b0, b1, offset, span_row) with each top's height above the camera,
 and per row of each block the columns it is drawn in (`spans`: two ranges per row, from
-row span_row on).
+row span_row on; -1: its whole rectangle).
 
 Each bound holds on its own; a block takes the tighter of two:
 - forward distances: each row's rays lie in one plane through the camera that holds its
@@ -40,6 +40,7 @@ from numba import njit
 FLOOR_MARGIN = 1 - 1e-6  # float32 rounding: a pixel left out shows the floor either way
 FACE_MARGIN = 1 + 1e-4  # far beyond float32 rounding
 CHUNK = 16  # bins per chunk of the per-row column bounds (`_spans`)
+SPAN_BINS = 2048  # an exact block with fewer bins is drawn in its whole rectangle (`_spans`)
 
 
 @njit(cache=True)
@@ -52,7 +53,8 @@ def layout(first, count, offset, height, s_near, s_far, s_in, s_out, cos_bins, m
     rise = np.empty(first.size)
     chunk_start = np.zeros(first.size + 1, np.int64)  # each obstacle's chunks, packed
     for k in range(first.size):
-        chunk_start[k + 1] = chunk_start[k] + (count[k] + CHUNK - 1) // CHUNK
+        chunks = (count[k] + CHUNK - 1) // CHUNK if count[k] >= SPAN_BINS else 0
+        chunk_start[k + 1] = chunk_start[k] + chunks
     far_x = np.empty(chunk_start[-1])  # per chunk the largest x of s_out, the smallest of s_in
     near_x = np.empty(chunk_start[-1])
     n_blocks, nearest_full, nearest_full_s = 0, math.inf, math.inf
@@ -70,9 +72,13 @@ def layout(first, count, offset, height, s_near, s_far, s_in, s_out, cos_bins, m
             nearest_full = min(nearest_full, _forward_near(own_in, cos_bins[b0:b1]))
             nearest_full_s = min(nearest_full_s, s_near[k])
             continue
-        chunks = slice(chunk_start[k], chunk_start[k + 1])
-        x_near, x_far = _forward_range(own_in, s_out[offset[k] : offset[k] + count[k]],
-                                       cos_bins[b0:b1], near_x[chunks], far_x[chunks])
+        own_out, own_cos = s_out[offset[k] : offset[k] + count[k]], cos_bins[b0:b1]
+        if count[k] >= SPAN_BINS:
+            chunks = slice(chunk_start[k], chunk_start[k + 1])
+            x_near, x_far = _forward_range(own_in, own_out, own_cos, near_x[chunks],
+                                           far_x[chunks])
+        else:
+            x_near, x_far = _forward_extent(own_in, own_out, own_cos)
         v0, v_face, v1 = _forward_rows(top, x_near, x_far, margin, mount_height, neg_slope)
         block = _exact_block(top, s_near[k], s_far[k], b0, b1, v0, v_face, v1, row_min_tan,
                              row_max_floor_s, bin_rtl, column_tan_el, column_floor_s)
@@ -88,6 +94,8 @@ def layout(first, count, offset, height, s_near, s_far, s_in, s_out, cos_bins, m
         v_full = min(_rows_reaching(neg_slope, mount_height, nearest_full * (1 - margin)),
                      _last_row_reaching(row_max_floor_s, nearest_full_s))
     blocks, rise = blocks[:n_blocks], rise[:n_blocks]
+    if n_blocks == 0:
+        return v_full, blocks, rise, np.empty((0, 4), np.int64)
     spans = _spans(blocks, rise, s_near, chunk_start, near_x, far_x, s_in, s_out, margin,
                    mount_height, neg_slope, columns_of)
     return v_full, blocks, rise, spans
@@ -120,6 +128,21 @@ def _forward_range(own_in, own_out, cos_bins, near_x, far_x):
     for c in range(near_x.size):
         x_near, x_far = min(x_near, near_x[c]), max(x_far, far_x[c])
     return x_near, x_far
+
+
+@njit(cache=True)
+def _forward_extent(own_in, own_out, cos_bins):
+    """_forward_range without the chunks."""
+    n0 = n1 = math.inf
+    f0 = f1 = -math.inf
+    full = own_in.size - own_in.size % 2
+    for j in range(0, full, 2):
+        n0, f0 = min(n0, own_in[j] * cos_bins[j]), max(f0, own_out[j] * cos_bins[j])
+        n1 = min(n1, own_in[j + 1] * cos_bins[j + 1])
+        f1 = max(f1, own_out[j + 1] * cos_bins[j + 1])
+    for j in range(full, own_in.size):
+        n0, f0 = min(n0, own_in[j] * cos_bins[j]), max(f0, own_out[j] * cos_bins[j])
+    return min(n0, n1), max(f0, f1)
 
 
 @njit(cache=True)
@@ -228,14 +251,20 @@ def _spans(blocks, rise, s_near, chunk_start, near_x, far_x, s_in, s_out, margin
            mount_height, neg_slope, columns_of):
     """Per row of each block, the columns it is drawn in: two ranges (u0, u1, u2, u3) per
     row, the block's rows at span_row (set into blocks[:, 8], which holds the obstacle
-    until then). The blocks are taken nearest s_near first; each one's shadow (`_shadow`)
-    leaves columns out of the next one's rows if that one lies wholly behind it."""
+    until then; -1: a block of fewer than SPAN_BINS bins, drawn in its whole rectangle:
+    there the spans' cost per row exceeds the tests they save).
+    The blocks are taken nearest s_near first; each one's shadow (`_shadow`) leaves columns
+    out of the next one's rows if that one lies behind it (`_wholly_behind`)."""
     height = neg_slope.size
     row_of = np.empty(blocks.shape[0] + 1, np.int64)
     row_of[0] = 0
     for i in range(blocks.shape[0]):
-        row_of[i + 1] = row_of[i] + blocks[i, 2] - blocks[i, 0]
+        narrow = chunk_start[blocks[i, 8] + 1] == chunk_start[blocks[i, 8]]
+        row_of[i + 1] = row_of[i] + (0 if narrow else blocks[i, 2] - blocks[i, 0])
     spans = np.empty((row_of[-1], 4), np.int64)
+    if row_of[-1] == 0:  # every block narrow
+        blocks[:, 8] = -1
+        return spans
     order = np.argsort(s_near[blocks[:, 8]], kind="mergesort")  # ties: the cast's order
     shadow = np.zeros((height, 2), np.int64)  # the previous block's, per row (empty: 0, 0)
     most = 0
@@ -247,7 +276,11 @@ def _spans(blocks, rise, s_near, chunk_start, near_x, far_x, s_in, s_out, margin
         k = order[i]
         v0, v_face, v1, u0, u1, b0, b1 = blocks[k, 0], blocks[k, 1], blocks[k, 2], blocks[k, 3], \
             blocks[k, 4], blocks[k, 5], blocks[k, 6]
-        chunks = slice(chunk_start[blocks[k, 8]], chunk_start[blocks[k, 8] + 1])
+        c0, c1 = chunk_start[blocks[k, 8]], chunk_start[blocks[k, 8] + 1]
+        if c0 == c1:  # narrow: its whole rectangle, and no shadow
+            behind = False
+            continue
+        chunks = slice(c0, c1)
         _rows(spans[row_of[k] : row_of[k + 1]], v0, v_face, u0, u1, b0, b1, rise[k],
               near_x[chunks], far_x[chunks], shadow if behind else shadow[:0], margin,
               mount_height, neg_slope, columns_of, work)
@@ -261,7 +294,8 @@ def _spans(blocks, rise, s_near, chunk_start, near_x, far_x, s_in, s_out, margin
                 _shadow(shadow[r0:r1], r0, v_face, b0, b1, rise[k], near_x[chunks], margin,
                         neg_slope, columns_of, work)
     for i in range(blocks.shape[0]):
-        blocks[i, 8] = row_of[i]
+        narrow = chunk_start[blocks[i, 8] + 1] == chunk_start[blocks[i, 8]]
+        blocks[i, 8] = -1 if narrow else row_of[i]
     return spans
 
 
