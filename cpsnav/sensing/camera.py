@@ -107,9 +107,11 @@ class DepthCamera:
         # image (vertical world lines), so a bin range's columns are widest at the end rows.
         self._bin_rtl = np.ascontiguousarray(self._bin[:, ::-1])
         # A row's columns whose bin is at least B: u <= cx - fx r_x tan(the lower edge of
-        # B) (layout.py's spans: within a column of it, as they take it).
+        # B) (layout.py's spans: within a column of it, as they take it). One array (cx,
+        # fx r_x per row, the tangents per bin edge): a compiled call takes an array faster
+        # than a tuple.
         edges = self._grid.start + (np.arange(azimuth_bins + 1) - 0.5) * self._grid.step
-        self._columns_of = (float(config.cx), config.fx * rx[:, 0], np.tan(edges))
+        self._columns_of = np.concatenate([[config.cx], config.fx * rx[:, 0], np.tan(edges)])
         self._lo = np.nextafter(np.float32(config.min_range), np.float32(0))  # keep min_range
         self._hi = np.float32(config.max_range)
         self._column_s = np.full(azimuth_bins, np.inf, dtype=np.float32)

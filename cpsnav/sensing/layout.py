@@ -47,7 +47,8 @@ SPAN_BINS = 2048  # an exact block with fewer bins is drawn in its whole rectang
 def layout(first, count, offset, height, s_near, s_far, s_in, s_out, cos_bins, mount_height,
            tan_el_max, margin, neg_slope, row_min_tan, row_max_floor_s, column_tan_el,
            column_floor_s, bin_rtl, columns_of, column_s):
-    """(v_full, blocks, rise, spans) of the obstacles in `first`..`s_out`; fills `column_s`."""
+    """(v_full, blocks, rise, spans) of the obstacles in `first`..`s_out`; fills `column_s`.
+    `columns_of`: cx, then fx r_x per row, then tan of each bin's lower edge (camera.py)."""
     column_s[:] = math.inf
     blocks = np.empty((first.size, 9), np.int64)
     rise = np.empty(first.size)
@@ -94,8 +95,11 @@ def layout(first, count, offset, height, s_near, s_far, s_in, s_out, cos_bins, m
         v_full = min(_rows_reaching(neg_slope, mount_height, nearest_full * (1 - margin)),
                      _last_row_reaching(row_max_floor_s, nearest_full_s))
     blocks, rise = blocks[:n_blocks], rise[:n_blocks]
-    if n_blocks == 0:
+    if chunk_start[-1] == 0:  # no block wide enough for spans
+        blocks[:, 8] = -1
         return v_full, blocks, rise, np.empty((0, 4), np.int64)
+    height = neg_slope.size
+    columns_of = (columns_of[0], columns_of[1 : 1 + height], columns_of[1 + height :])
     spans = _spans(blocks, rise, s_near, chunk_start, near_x, far_x, s_in, s_out, margin,
                    mount_height, neg_slope, columns_of)
     return v_full, blocks, rise, spans
