@@ -7,8 +7,11 @@ measurement (gather, then the measured call; the reverse order on the next frame
 through a scene; target median <= 2.5 x the gather's median (issue 15, any scene of up to
 10 obstacles), on the 10-obstacle scene below (tall and short boxes, cylinders, walls), on
 the Fig. 20 scene (configs/paper/fig20_burst_loss.yaml) and on ten low walls diagonally
-across the view: every one drawn by the exact path over most of the image, the costliest
-kind of scene found (random 10-obstacle scenes: median 1.2, the worst of 200 below 2.4).
+across the view: every one drawn by the exact path over most of the image, once the
+costliest kind of scene found (random 10-obstacle scenes: median 1.2, the worst of 200 below
+2.4); with the layout's per-row spans (cpsnav/sensing/layout.py) about 1.5, and ten
+overlapping low boxes in a staircase (no face hides the next one's roof) the costliest
+found, about 2.4-2.6.
 For information: the render without noise, and the guidance on millimetre frames
 (`step_mm`, as the guidance node calls it), and what rendering only the consumed pixels
 would cost (the guidance's ROI, the recorder's scaled frames).
