@@ -27,9 +27,10 @@ Per row (our addition, `_spans`), the same forward-distance bounds per chunk of 
 narrow a block's columns to the bins whose rays may meet it below its top and nearer than
 the floor; and where a nearer block is in front of it (in every bin they share, its s_in at
 least the nearer one's) the columns in which every ray surely meets that nearer block's
-face are left out: there the farther one is never the nearest. So a row
-of low walls one behind the other (seen from above: drawn exactly) costs about one test per
-pixel, not one per wall. A column left out changes no pixel.
+face are left out: there the farther one is never the nearest. So a row of low walls one
+behind the other (seen from above: drawn exactly) costs about one test per pixel, not one
+per wall. A column left out changes no pixel. Blocks of fewer than SPAN_BINS bins keep
+their whole rectangle: for them the spans cost more per row than the tests they save.
 """
 
 import math
@@ -54,8 +55,8 @@ def layout(first, count, offset, height, s_near, s_far, s_in, s_out, cos_bins, m
     rise = np.empty(first.size)
     chunk_start = np.zeros(first.size + 1, np.int64)  # each obstacle's chunks, packed
     for k in range(first.size):
-        chunks = (count[k] + CHUNK - 1) // CHUNK if count[k] >= SPAN_BINS else 0
-        chunk_start[k + 1] = chunk_start[k] + chunks
+        n_chunks = (count[k] + CHUNK - 1) // CHUNK if count[k] >= SPAN_BINS else 0
+        chunk_start[k + 1] = chunk_start[k] + n_chunks
     far_x = np.empty(chunk_start[-1])  # per chunk the largest x of s_out, the smallest of s_in
     near_x = np.empty(chunk_start[-1])
     n_blocks, nearest_full, nearest_full_s = 0, math.inf, math.inf
@@ -258,7 +259,7 @@ def _spans(blocks, rise, s_near, chunk_start, near_x, far_x, s_in, s_out, margin
     until then; -1: a block of fewer than SPAN_BINS bins, drawn in its whole rectangle:
     there the spans' cost per row exceeds the tests they save).
     The blocks are taken nearest s_near first; each one's shadow (`_shadow`) leaves columns
-    out of the next one's rows if that one lies behind it (`_wholly_behind`)."""
+    out of the next one's rows if that one lies behind it (`_behind`)."""
     height = neg_slope.size
     row_of = np.empty(blocks.shape[0] + 1, np.int64)
     row_of[0] = 0
@@ -275,7 +276,7 @@ def _spans(blocks, rise, s_near, chunk_start, near_x, far_x, s_in, s_out, margin
     for i in range(blocks.shape[0]):
         most = max(most, chunk_start[blocks[i, 8] + 1] - chunk_start[blocks[i, 8]])
     work = np.empty((4, most))  # the running bounds of _rows and _shadow
-    behind = False  # whether the block lies wholly behind the previous one
+    behind = False  # whether the block lies behind the previous one (`_behind`)
     for i in range(order.size):
         k = order[i]
         v0, v_face, v1, u0, u1, b0, b1 = blocks[k, 0], blocks[k, 1], blocks[k, 2], blocks[k, 3], \
@@ -292,7 +293,7 @@ def _spans(blocks, rise, s_near, chunk_start, near_x, far_x, s_in, s_out, margin
         if i + 1 < order.size:  # the rows both have
             n = order[i + 1]
             r0, r1 = max(v0, blocks[n, 0]), min(v1, blocks[n, 2])
-            behind = r0 < r1 and _wholly_behind(blocks[n], blocks[k], s_in, s_out)
+            behind = r0 < r1 and _behind(blocks[n], blocks[k], s_in, s_out)
             if behind:
                 shadow[blocks[n, 0] : blocks[n, 2]] = 0
                 _shadow(shadow[r0:r1], r0, v_face, b0, b1, rise[k], near_x[chunks], margin,
@@ -363,7 +364,7 @@ def _shadow(shadow, v0, v_face, b0, b1, rise, near_x, margin, neg_slope, columns
     them, in a downward row, the chunks whose smallest x of s_in, by the margin, lies
     beyond the row's x at the top's height, around the chunk where that x is largest. (Its
     face, below its top: neither the roof nor over it, where its s_out is at least its s_in,
-    as _wholly_behind checks.)"""
+    as _behind checks.)"""
     n, shrink = near_x.size, 1 - margin
     cx, scale, tan_edge = columns_of
     peak = np.argmax(near_x)
@@ -392,7 +393,7 @@ def _shadow(shadow, v0, v_face, b0, b1, rise, near_x, margin, neg_slope, columns
 
 
 @njit(cache=True)
-def _wholly_behind(far_block, near_block, s_in, s_out):
+def _behind(far_block, near_block, s_in, s_out):
     """Whether, in every bin the two blocks share, the far one's s_in is at least the near
     one's, and the near one's s_out at least its s_in (so a ray meeting the near face below
     its top meets it there, not over it, and nothing nearer of the far one)."""
