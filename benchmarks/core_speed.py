@@ -9,9 +9,9 @@ through a scene; target median <= 2.5 x the gather's median (issue 15, any scene
 the Fig. 20 scene (configs/paper/fig20_burst_loss.yaml) and on ten low walls diagonally
 across the view: every one drawn by the exact path over most of the image, once the
 costliest kind of scene found (random 10-obstacle scenes: median 1.2, the worst of 200 below
-2.4); with the layout's per-row spans (cpsnav/sensing/layout.py) about 1.5, and ten
-overlapping low boxes in a staircase (no face hides the next one's roof) the costliest
-found, about 2.4-2.6.
+2.4), with the layout's per-row spans (cpsnav/sensing/layout.py) about 1.5; and on ten
+overlapping low boxes rising one behind the other, each roof seen over the one in front
+(no face hides the next one's roof), the costliest scene now known.
 For information: the render without noise, and the guidance on millimetre frames
 (`step_mm`, as the guidance node calls it), and what rendering only the consumed pixels
 would cost (the guidance's ROI, the recorder's scaled frames).
@@ -67,6 +67,10 @@ SCENE = [
 
 LOW_WALLS = [  # 0.3 m, below the camera: seen from above, drawn exactly
     Wall(start=(0.5 + 0.3 * k, -3.0), end=(2.5 + 0.3 * k, 3.0), height=0.3) for k in range(10)
+]
+LOW_BOXES = [  # 0.10-0.37 m, overlapping in the view, each taller than the one in front
+    Box(center=(0.8 + 0.3 * k, 0.1 * k), size=(0.5, 3.0), yaw_deg=20.0, height=0.1 + 0.03 * k)
+    for k in range(10)
 ]
 
 
@@ -163,9 +167,10 @@ def main() -> None:
         consumed(sensor, obstacles, path, label)
     camera = DepthCamera(SensorConfig())
     bank = NoiseBank(np.random.default_rng(1), frame_size=camera.shape[0] * camera.shape[1])
-    report("render_mm, noise (sensor node), ten low walls",
-           lambda p: camera.render_mm(p, LOW_WALLS, bank), poses(n, 0.3), Gather(camera.shape),
-           RENDER_TARGET)
+    for label, obstacles in (("ten low walls", LOW_WALLS), ("ten low boxes", LOW_BOXES)):
+        report(f"render_mm, noise (sensor node), {label}",
+               lambda p, o=obstacles: camera.render_mm(p, o, bank), poses(n, 0.3),
+               Gather(camera.shape), RENDER_TARGET)
     guidance = Guidance(GuidanceConfig(), camera, RobotConfig().width)
     bank = NoiseBank(np.random.default_rng(2))
     frames = [camera.render_mm(p, SCENE, bank) for p in poses(n, 0.3)]
