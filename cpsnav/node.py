@@ -19,6 +19,7 @@ A node class declares, once, in the class itself:
 `check(ctx)` (a classmethod) may refuse a context the kind cannot run with, at load time.
 """
 
+import functools
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, ClassVar, NamedTuple
@@ -47,10 +48,17 @@ def step_time(rate_hz: float, k: int) -> int:
 
 
 def step_times(rate_hz: float, end_ns: int) -> list[int]:
-    """Every step time <= end_ns at `rate_hz`, in order."""
+    """Every step time <= end_ns at `rate_hz`, in order (a list of the caller's own)."""
+    return list(_step_times(rate_hz, end_ns))
+
+
+@functools.lru_cache(maxsize=64)
+def _step_times(rate_hz: float, end_ns: int) -> tuple[int, ...]:
+    """step_times, kept: every run of a sweep's process asks for the same few (about 4 ms
+    a run for the Fig. 20 nodes' 7 400 steps)."""
     p, q = float(rate_hz).as_integer_ratio()
     n = (end_ns * p) // (NS_PER_S * q) + 2  # a step or two more than fit
-    return [t for t in (step_time(rate_hz, k) for k in range(n)) if t <= end_ns]
+    return tuple(t for t in (step_time(rate_hz, k) for k in range(n)) if t <= end_ns)
 
 
 def next_step_time(rate_hz: float, t_ns: int) -> int:
