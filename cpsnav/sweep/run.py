@@ -101,15 +101,20 @@ def run_sweep(path: str | Path, out: str | Path, *, workers: int | None = None,
                 task = {"key": key, "config": str(store.prepare(run)),
                         "out": str(store.run_dir(run)), "timeout_s": timeout_s, "keep": keep}
                 futures[ex.submit(run_task, task)] = key
-            for future in as_completed(futures):
-                outcome = _outcome_of(future, futures[future])
-                for i in todo[futures[future]]:
-                    run = plan.runs[i]
-                    done[i] = store.row(run, outcome)
-                    store.append(done[i])
-                    _note_failure(result, run, outcome)
-                    result.ran += 1
-                    bar.update(len(done), len(result.failed))
+            try:
+                for future in as_completed(futures):
+                    outcome = _outcome_of(future, futures[future])
+                    for i in todo[futures[future]]:
+                        run = plan.runs[i]
+                        done[i] = store.row(run, outcome)
+                        store.append(done[i])
+                        _note_failure(result, run, outcome)
+                        result.ran += 1
+                        bar.update(len(done), len(result.failed))
+            except BaseException:  # Ctrl-C: the executor's shutdown starts no further run
+                for future in futures:
+                    future.cancel()
+                raise
     finally:
         store.finish(done)
         bar.close()
