@@ -128,6 +128,41 @@ def test_killed_with_sigkill_and_resumed_equals_the_uninterrupted_sweep(referenc
     assert (cut / "results.csv").read_bytes() == (whole / "results.csv").read_bytes()
 
 
+def test_ctrl_c_runs_no_further_run_and_a_resume_completes_the_table(tmp_path):
+    """SIGINT to the sweep's process group (a terminal's Ctrl-C): exit 130 with every
+    finished run kept; the runs no worker had taken are not run; the same command then
+    runs only the rest, and the table is the uninterrupted one."""
+    data = dict(GRID, set=["run.duration_s=4.0"])
+    sweep = write(tmp_path, data)
+    whole = tmp_path / "whole"
+    run_sweep(sweep, whole, workers=1, progress=False)
+    cut = tmp_path / "cut"
+    command = [sys.executable, "-m", "cpsnav.cli", "sweep", str(sweep), "--out", str(cut),
+               "--workers", "2"]
+    proc = subprocess.Popen(command, cwd=ROOT, start_new_session=True,
+                            stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        deadline = time.monotonic() + 120
+        while not (at_signal := len(list(cut.glob("runs/*/outcome.json")))):
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.05)
+        os.killpg(proc.pid, signal.SIGINT)
+        assert proc.wait(60) == 130
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(10)
+    finished = len(list(cut.glob("runs/*/outcome.json")))
+    # at most the 2 runs in progress and the 3 a local pool had queued (workers + 1,
+    # concurrent.futures) finish after the signal; without the cancel every run but the
+    # 2 interrupted ones would
+    assert at_signal <= finished <= at_signal + 5 < 10
+    resumed = run_sweep(sweep, cut, workers=2, progress=False)
+    assert resumed.ran == 12 - finished and not resumed.failed
+    assert (cut / "results.csv").read_bytes() == (whole / "results.csv").read_bytes()
+
+
 LAWS = '''
 import time
 
