@@ -111,7 +111,7 @@ def run_sweep(path: str | Path, out: str | Path, *, workers: int | None = None,
                         _note_failure(result, run, outcome)
                         result.ran += 1
                         bar.update(len(done), len(result.failed))
-            except BaseException:  # Ctrl-C: the executor's shutdown starts no further run
+            except BaseException:  # Ctrl-C: no run that no worker has taken yet is started
                 for future in futures:
                     future.cancel()
                 raise
