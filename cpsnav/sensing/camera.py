@@ -106,6 +106,12 @@ class DepthCamera:
         # Bins rise right to left along each row; lines of equal azimuth are straight in the
         # image (vertical world lines), so a bin range's columns are widest at the end rows.
         self._bin_rtl = np.ascontiguousarray(self._bin[:, ::-1])
+        # A row's columns whose bin is at least B: u <= cx - fx r_x tan(the lower edge of
+        # B) (layout.py's spans: within a column of it, as they take it). One array (cx,
+        # fx r_x per row, the tangents per bin edge): a compiled call takes an array faster
+        # than a tuple.
+        edges = self._grid.start + (np.arange(azimuth_bins + 1) - 0.5) * self._grid.step
+        self._columns_of = np.concatenate([[config.cx], config.fx * rx[:, 0], np.tan(edges)])
         self._lo = np.nextafter(np.float32(config.min_range), np.float32(0))  # keep min_range
         self._hi = np.float32(config.max_range)
         self._column_s = np.full(azimuth_bins, np.inf, dtype=np.float32)
@@ -172,12 +178,12 @@ class DepthCamera:
         hits = self._footprints(obstacles).cast(pose)
         col = self._column_s  # inf outside the column-covering obstacles' bins
         kernel, layout = _compiled()
-        v_full, blocks, rise = layout.layout(
+        v_full, blocks, rise, spans = layout.layout(
             hits.first, hits.count, hits.offset, hits.height, hits.s_near, hits.s_far,
             hits.s_in, hits.s_out, self._cos_bins, self.config.mount_height,
             self._tan_el_max, self._forward_margin, self._neg_slope, self._row_min_tan,
             self._row_max_floor_s, self._column_tan_el, self._column_floor_s, self._bin_rtl,
-            col)
+            self._columns_of, col)
         normals, bound = NO_NORMALS, 0.0  # bound: the largest |normal| the source can give
         if rng is not None and self.config.noise:
             n = out.size
@@ -188,7 +194,7 @@ class DepthCamera:
                 normals.flags.writeable = False  # one compiled kernel for both kinds
         frame = kernel.render_metres if out.dtype == np.float32 else kernel.render_millimetres
         frame(out, self._dead_row(bound), self._floor_capped, self._inv_hnorm, self._bin, col,
-              v_full, blocks, rise, hits.s_in, hits.s_out, self._inv_rz, self._rows_up,
+              v_full, blocks, rise, spans, hits.s_in, hits.s_out, self._inv_rz, self._rows_up,
               normals, self._lo, self._hi)
         return out
 
