@@ -13,7 +13,7 @@ What is published, merged or not, is the same emits and fates in the same order,
 receivers' inboxes and the recording never depend on it; only when samples go out does.
 A depth frame that the recorder does not write (RecordingConfig.keeps_frame) and no node
 reads from the bulks goes in the bulk as the sha256 digest of its bytes (ours; wire.Item
-`digest`), taken on a worker thread (cpsnav.runtime.digests): the content hash needs no more
+`digest`; cpsnav.runtime.digests): the content hash needs no more
 of it, and the frame is then neither copied into the bulk nor out of it, nor does it fill
 bulks (issue 15: the recorder process's CPU). The batches always carry the frames. The
 digests are taken while the node waits for its upstream nodes (`digest_step`), so a bulk
