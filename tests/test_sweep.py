@@ -94,32 +94,38 @@ def _semaphores() -> set[str]:
     return {p.name for p in SHM.glob("sem.mp-*")}
 
 
-def test_killed_with_sigkill_and_resumed_equals_the_uninterrupted_sweep(reference, tmp_path):
-    tmp, out, _ = reference
-    data = dict(GRID, set=["run.duration_s=4.0"])  # longer runs: the kill lands mid-sweep
-    sweep = write(tmp_path, data)
-    whole = tmp_path / "whole"
+def _cut_by_signal(tmp_path, sig: int, at_runs: int) -> tuple[Path, Path, Path, int, int]:
+    """The 4 s sweep run whole (2 workers), then from the CLI with `sig` sent to its process
+    group once `at_runs` runs have finished: (sweep file, whole folder, cut folder, runs
+    finished at the signal, the command's exit status)."""
+    sweep = write(tmp_path, dict(GRID, set=["run.duration_s=4.0"]))  # the signal lands mid-sweep
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
     run_sweep(sweep, whole, workers=2, progress=False)
-    cut = tmp_path / "cut"
     command = [sys.executable, "-m", "cpsnav.cli", "sweep", str(sweep), "--out", str(cut),
                "--workers", "2"]
     semaphores = _semaphores()
     proc = subprocess.Popen(command, cwd=ROOT, start_new_session=True,
-                            stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+                            stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 120
-        while len(list(cut.glob("runs/*/outcome.json"))) < 3:
+        while (at_signal := len(list(cut.glob("runs/*/outcome.json")))) < at_runs:
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.05)
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait(10)
+        os.killpg(proc.pid, sig)
+        status = proc.wait(60)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait(10)
-        # the group's SIGKILL took the pool's resource tracker too: its semaphores stay
-        for name in _semaphores() - semaphores:
-            (SHM / name).unlink(missing_ok=True)
+        if sig == signal.SIGKILL:  # it took the pool's resource tracker: its semaphores stay
+            for name in _semaphores() - semaphores:
+                (SHM / name).unlink(missing_ok=True)
+    return sweep, whole, cut, at_signal, status
+
+
+def test_killed_with_sigkill_and_resumed_equals_the_uninterrupted_sweep(tmp_path):
+    sweep, whole, cut, _, _ = _cut_by_signal(tmp_path, signal.SIGKILL, 3)
     finished = len(list(cut.glob("runs/*/outcome.json")))
     assert 3 <= finished < 12
     time.sleep(1.0)  # the runs' child processes see their worker gone and end
@@ -132,27 +138,8 @@ def test_ctrl_c_runs_no_further_run_and_a_resume_completes_the_table(tmp_path):
     """SIGINT to the sweep's process group (a terminal's Ctrl-C): exit 130 with every
     finished run kept; the runs no worker had taken are not run; the same command then
     runs only the rest, and the table is the uninterrupted one."""
-    data = dict(GRID, set=["run.duration_s=4.0"])
-    sweep = write(tmp_path, data)
-    whole = tmp_path / "whole"
-    run_sweep(sweep, whole, workers=1, progress=False)
-    cut = tmp_path / "cut"
-    command = [sys.executable, "-m", "cpsnav.cli", "sweep", str(sweep), "--out", str(cut),
-               "--workers", "2"]
-    proc = subprocess.Popen(command, cwd=ROOT, start_new_session=True,
-                            stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    try:
-        deadline = time.monotonic() + 120
-        while not (at_signal := len(list(cut.glob("runs/*/outcome.json")))):
-            assert proc.poll() is None and time.monotonic() < deadline
-            time.sleep(0.05)
-        os.killpg(proc.pid, signal.SIGINT)
-        assert proc.wait(60) == 130
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(10)
+    sweep, whole, cut, at_signal, status = _cut_by_signal(tmp_path, signal.SIGINT, 1)
+    assert status == 130
     finished = len(list(cut.glob("runs/*/outcome.json")))
     # at most the 2 runs in progress and the 3 a local pool had queued (workers + 1,
     # concurrent.futures) finish after the signal; without the cancel every run but the
