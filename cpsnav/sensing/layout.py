@@ -55,10 +55,10 @@ def layout(first, count, offset, height, s_near, s_far, s_in, s_out, cos_bins, m
     rise = np.empty(first.size)
     chunk_start = np.zeros(first.size + 1, np.int64)  # each obstacle's chunks, packed
     for k in range(first.size):
-        n_chunks = (count[k] + CHUNK - 1) // CHUNK if count[k] >= SPAN_BINS else 0
+        n_chunks = _chunk_count(first[k], count[k]) if count[k] >= SPAN_BINS else 0
         chunk_start[k + 1] = chunk_start[k] + n_chunks
-    far_x = np.empty(chunk_start[-1])  # per chunk the largest x of s_out, the smallest of s_in
-    near_x = np.empty(chunk_start[-1])
+    # Per chunk the smallest x of s_in, the largest and the smallest of s_out.
+    near_x, far_x, exit_x = np.empty((3, chunk_start[-1]))
     n_blocks, nearest_full, nearest_full_s = 0, math.inf, math.inf
     for k in range(first.size):
         if count[k] == 0:
@@ -77,8 +77,8 @@ def layout(first, count, offset, height, s_near, s_far, s_in, s_out, cos_bins, m
         own_out, own_cos = s_out[offset[k] : offset[k] + count[k]], cos_bins[b0:b1]
         if count[k] >= SPAN_BINS:
             chunks = slice(chunk_start[k], chunk_start[k + 1])
-            x_near, x_far = _forward_range(own_in, own_out, own_cos, near_x[chunks],
-                                           far_x[chunks])
+            x_near, x_far = _forward_range(own_in, own_out, own_cos, b0 % CHUNK,
+                                           near_x[chunks], far_x[chunks], exit_x[chunks])
         else:
             x_near, x_far = _forward_extent(own_in, own_out, own_cos)
         v0, v_face, v1 = _forward_rows(top, x_near, x_far, margin, mount_height, neg_slope)
@@ -101,34 +101,52 @@ def layout(first, count, offset, height, s_near, s_far, s_in, s_out, cos_bins, m
         return v_full, blocks, rise, np.empty((0, 4), np.int64)
     height = neg_slope.size
     columns_of = (columns_of[0], columns_of[1 : 1 + height], columns_of[1 + height :])
-    spans = _spans(blocks, rise, s_near, chunk_start, near_x, far_x, s_in, s_out, margin,
-                   mount_height, neg_slope, columns_of)
+    spans = _spans(blocks, rise, s_near, chunk_start, near_x, far_x, exit_x, s_in, s_out,
+                   cos_bins, margin, mount_height, neg_slope, columns_of)
     return v_full, blocks, rise, spans
 
 
+@njit(cache=True, inline="always")
+def _chunk_count(b0, count):
+    """How many chunks bins [b0, b0 + count) touch: chunks of CHUNK bins from bin 0 on, the
+    same for every obstacle, so that two obstacles' chunks can be compared (`_behind`)."""
+    return (b0 % CHUNK + count + CHUNK - 1) // CHUNK
+
+
+@njit(cache=True, inline="always")
+def _chunk_edge(b0, b1, c):
+    """The first bin of chunk c of an obstacle's bins [b0, b1) (c = its chunk count: b1)."""
+    return min(max(b0 - b0 % CHUNK + c * CHUNK, b0), b1)
+
+
 @njit(cache=True)
-def _forward_range(own_in, own_out, cos_bins, near_x, far_x):
+def _forward_range(own_in, own_out, cos_bins, base, near_x, far_x, exit_x):
     """The smallest forward distance at which the bins' centre rays enter, the largest at
-    which they leave (bins they miss: s_in = inf, s_out = -inf); the same per chunk of
-    CHUNK bins into near_x, far_x. (Four running minima and maxima per chunk, not one: a
-    minimum does not depend on the order it is taken in, and four run at once.)"""
+    which they leave (bins they miss: s_in = inf, s_out = -inf); per chunk into near_x,
+    far_x the same, into exit_x the smallest at which they leave (the bins' first, `base`
+    bins into its chunk). (Four running minima and maxima per chunk, not one: a minimum
+    does not depend on the order it is taken in, and four run at once.)"""
     for c in range(near_x.size):
-        o = c * CHUNK
-        n0 = n1 = n2 = n3 = math.inf
+        o, end = max(c * CHUNK - base, 0), min(c * CHUNK + CHUNK - base, own_in.size)
+        n0 = n1 = n2 = n3 = e0 = e1 = e2 = e3 = math.inf
         f0 = f1 = f2 = f3 = -math.inf
-        if o + CHUNK <= own_in.size:
-            for j in range(o, o + CHUNK, 4):
-                n0, f0 = min(n0, own_in[j] * cos_bins[j]), max(f0, own_out[j] * cos_bins[j])
+        if end - o == CHUNK:
+            for j in range(o, end, 4):
+                n0 = min(n0, own_in[j] * cos_bins[j])
                 n1 = min(n1, own_in[j + 1] * cos_bins[j + 1])
-                f1 = max(f1, own_out[j + 1] * cos_bins[j + 1])
                 n2 = min(n2, own_in[j + 2] * cos_bins[j + 2])
-                f2 = max(f2, own_out[j + 2] * cos_bins[j + 2])
                 n3 = min(n3, own_in[j + 3] * cos_bins[j + 3])
-                f3 = max(f3, own_out[j + 3] * cos_bins[j + 3])
+                x0, x1 = own_out[j] * cos_bins[j], own_out[j + 1] * cos_bins[j + 1]
+                x2, x3 = own_out[j + 2] * cos_bins[j + 2], own_out[j + 3] * cos_bins[j + 3]
+                f0, f1, f2, f3 = max(f0, x0), max(f1, x1), max(f2, x2), max(f3, x3)
+                e0, e1, e2, e3 = min(e0, x0), min(e1, x1), min(e2, x2), min(e3, x3)
         else:
-            for j in range(o, own_in.size):
-                n0, f0 = min(n0, own_in[j] * cos_bins[j]), max(f0, own_out[j] * cos_bins[j])
+            for j in range(o, end):
+                n0 = min(n0, own_in[j] * cos_bins[j])
+                x0 = own_out[j] * cos_bins[j]
+                f0, e0 = max(f0, x0), min(e0, x0)
         near_x[c], far_x[c] = min(min(n0, n1), min(n2, n3)), max(max(f0, f1), max(f2, f3))
+        exit_x[c] = min(min(e0, e1), min(e2, e3))
     x_near, x_far = math.inf, -math.inf
     for c in range(near_x.size):
         x_near, x_far = min(x_near, near_x[c]), max(x_far, far_x[c])
@@ -252,56 +270,74 @@ def _columns(bin_rtl, b0, b1, v0, v1):
 
 
 @njit(cache=True)
-def _spans(blocks, rise, s_near, chunk_start, near_x, far_x, s_in, s_out, margin,
-           mount_height, neg_slope, columns_of):
+def _spans(blocks, rise, s_near, chunk_start, near_x, far_x, exit_x, s_in, s_out, cos_bins,
+           margin, mount_height, neg_slope, columns_of):
     """Per row of each block, the columns it is drawn in: two ranges (u0, u1, u2, u3) per
     row, the block's rows at span_row (set into blocks[:, 8], which holds the obstacle
-    until then; -1: a block of fewer than SPAN_BINS bins, drawn in its whole rectangle:
-    there the spans' cost per row exceeds the tests they save).
+    until then; -1: its whole rectangle).
     The blocks are taken nearest s_near first; each one's shadow (`_shadow`) leaves columns
-    out of the next one's rows if that one lies behind it (`_behind`)."""
+    out of the next one's rows if that one lies behind it (`_behind`). A block of fewer
+    than SPAN_BINS bins (narrow) has no chunks: it casts no shadow, and is drawn in its
+    whole rectangle less the previous one's shadow if it lies behind that one, in its
+    whole rectangle (-1) if not: there the chunks' cost per row exceeds the tests they save."""
     height = neg_slope.size
     row_of = np.empty(blocks.shape[0] + 1, np.int64)
     row_of[0] = 0
     for i in range(blocks.shape[0]):
-        narrow = chunk_start[blocks[i, 8] + 1] == chunk_start[blocks[i, 8]]
-        row_of[i + 1] = row_of[i] + (0 if narrow else blocks[i, 2] - blocks[i, 0])
+        row_of[i + 1] = row_of[i] + blocks[i, 2] - blocks[i, 0]
     spans = np.empty((row_of[-1], 4), np.int64)
-    if row_of[-1] == 0:  # every block narrow
-        blocks[:, 8] = -1
-        return spans
     order = np.argsort(s_near[blocks[:, 8]], kind="mergesort")  # ties: the cast's order
     shadow = np.zeros((height, 2), np.int64)  # the previous block's, per row (empty: 0, 0)
     most = 0
     for i in range(blocks.shape[0]):
         most = max(most, chunk_start[blocks[i, 8] + 1] - chunk_start[blocks[i, 8]])
-    work = np.empty((4, most))  # the running bounds of _rows and _shadow
+    work = np.empty((5, most))  # the running bounds of _rows and _shadow, and what hides
+    drawn = np.zeros(blocks.shape[0], np.bool_)  # by its spans
     behind = False  # whether the block lies behind the previous one (`_behind`)
     for i in range(order.size):
         k = order[i]
         v0, v_face, v1, u0, u1, b0, b1 = blocks[k, 0], blocks[k, 1], blocks[k, 2], blocks[k, 3], \
             blocks[k, 4], blocks[k, 5], blocks[k, 6]
         c0, c1 = chunk_start[blocks[k, 8]], chunk_start[blocks[k, 8] + 1]
-        if c0 == c1:  # narrow: its whole rectangle, and no shadow
+        own = spans[row_of[k] : row_of[k + 1]]
+        if c0 == c1:  # narrow
+            if behind:
+                _rectangle_rows(own, v0, u0, u1, shadow)
+                drawn[k] = True
             behind = False
             continue
+        drawn[k] = True
         chunks = slice(c0, c1)
-        _rows(spans[row_of[k] : row_of[k + 1]], v0, v_face, u0, u1, b0, b1, rise[k],
-              near_x[chunks], far_x[chunks], shadow if behind else shadow[:0], margin,
-              mount_height, neg_slope, columns_of, work)
+        _rows(own, v0, v_face, u0, u1, b0, b1, rise[k], near_x[chunks], far_x[chunks],
+              shadow if behind else shadow[:0], margin, mount_height, neg_slope, columns_of,
+              work)
         behind = False
         if i + 1 < order.size:  # the rows both have
             n = order[i + 1]
             r0, r1 = max(v0, blocks[n, 0]), min(v1, blocks[n, 2])
             behind = r0 < r1 and _behind(blocks[n], blocks[k], s_in, s_out)
             if behind:
+                hides = _hides(work[4, : c1 - c0], blocks[k], blocks[n], near_x, exit_x, c0,
+                               chunk_start[blocks[n, 8]], chunk_start[blocks[n, 8] + 1], s_in,
+                               cos_bins)
                 shadow[blocks[n, 0] : blocks[n, 2]] = 0
-                _shadow(shadow[r0:r1], r0, v_face, b0, b1, rise[k], near_x[chunks], margin,
-                        neg_slope, columns_of, work)
+                _shadow(shadow[r0:r1], r0, v_face, b0, b1, rise[k], hides, margin, neg_slope,
+                        columns_of, work)
     for i in range(blocks.shape[0]):
-        narrow = chunk_start[blocks[i, 8] + 1] == chunk_start[blocks[i, 8]]
-        blocks[i, 8] = -1 if narrow else row_of[i]
+        blocks[i, 8] = row_of[i] if drawn[i] else -1
     return spans
+
+
+@njit(cache=True)
+def _rectangle_rows(spans, v0, u0, u1, shadow):
+    """The columns of rows [v0, v0 + len(spans)) of a narrow block (`_spans`): [u0, u1)
+    less the columns in `shadow` (per row)."""
+    for r in range(spans.shape[0]):
+        s0, s1 = shadow[v0 + r, 0], shadow[v0 + r, 1]
+        if s0 >= s1:
+            s0, s1 = u1, u1
+        spans[r, 0], spans[r, 1] = u0, max(u0, min(u1, s0))
+        spans[r, 2], spans[r, 3] = min(u1, max(u0, s1)), u1
 
 
 @njit(cache=True)
@@ -346,8 +382,8 @@ def _rows(spans, v0, v_face, u0, u1, b0, b1, rise, near_x, far_x, shadow, margin
             a, b = max(a, floor_a), min(b, floor_b)
         c0, c1 = u0, u0
         if a < b:  # the chunks' columns (bins rise right to left), a column wider each side
-            c0 = _columns_below(cx, scale[v], tan_edge[min(b0 + b * CHUNK, b1)]) - 1
-            c1 = _columns_below(cx, scale[v], tan_edge[b0 + a * CHUNK]) + 1
+            c0 = _columns_below(cx, scale[v], tan_edge[_chunk_edge(b0, b1, b)]) - 1
+            c1 = _columns_below(cx, scale[v], tan_edge[_chunk_edge(b0, b1, a)]) + 1
             c0 = min(max(u0, c0), u1)
             c1 = max(min(u1, c1), c0)
         s0, s1 = (shadow[v, 0], shadow[v, 1]) if shadow.size else (c1, c1)
@@ -358,23 +394,23 @@ def _rows(spans, v0, v_face, u0, u1, b0, b1, rise, near_x, far_x, shadow, margin
 
 
 @njit(cache=True)
-def _shadow(shadow, v0, v_face, b0, b1, rise, near_x, margin, neg_slope, columns_of, work):
-    """Per row of one block (rows [v0, v0 + len(shadow))), the columns (u0, u1) whose every
-    ray meets its near face below its top: rows from v_face on, every bin it hits; above
-    them, in a downward row, the chunks whose smallest x of s_in, by the margin, lies
-    beyond the row's x at the top's height, around the chunk where that x is largest. (Its
-    face, below its top: neither the roof nor over it, where its s_out is at least its s_in,
-    as _behind checks.)"""
-    n, shrink = near_x.size, 1 - margin
+def _shadow(shadow, v0, v_face, b0, b1, rise, hides, margin, neg_slope, columns_of, work):
+    """Per row of one block (rows [v0, v0 + len(shadow))), the columns (u0, u1) in which the
+    next block never shows: rows from v_face on, every bin (every ray meets this block's
+    near face below its top); above them, in a downward row, the chunks whose `hides`
+    (_behind), by the margin, lies beyond the row's x at the top's height, around the chunk
+    where it is largest: there every ray comes down onto this block, at its face or its
+    roof, nearer than the next one's face."""
+    n, shrink = hides.size, 1 - margin
     cx, scale, tan_edge = columns_of
-    peak = np.argmax(near_x)
-    # Chunks [c, peak] hold a near_x of at least left[c], [peak, c] right[c].
+    peak = np.argmax(hides)
+    # Chunks [c, peak] hold a hides of at least left[c], [peak, c] right[c].
     left, right = work[0, :n], work[1, :n]
-    left[peak] = right[peak] = near_x[peak]
+    left[peak] = right[peak] = hides[peak]
     for c in range(peak - 1, -1, -1):
-        left[c] = min(left[c + 1], near_x[c])
+        left[c] = min(left[c + 1], hides[c])
     for c in range(peak + 1, n):
-        right[c] = min(right[c - 1], near_x[c])
+        right[c] = min(right[c - 1], hides[c])
     a, b = peak + 1, peak  # chunks [a, b): widen down the rows
     for r in range(shadow.shape[0]):
         v = v0 + r
@@ -388,15 +424,15 @@ def _shadow(shadow, v0, v_face, b0, b1, rise, near_x, margin, neg_slope, columns
             while b < n and right[b] * shrink >= x_top:
                 b += 1
         if a < b:  # the chunks' columns, a column narrower each side
-            shadow[r, 0] = _columns_below(cx, scale[v], tan_edge[min(b0 + b * CHUNK, b1)]) + 1
-            shadow[r, 1] = _columns_below(cx, scale[v], tan_edge[b0 + a * CHUNK]) - 1
+            shadow[r, 0] = _columns_below(cx, scale[v], tan_edge[_chunk_edge(b0, b1, b)]) + 1
+            shadow[r, 1] = _columns_below(cx, scale[v], tan_edge[_chunk_edge(b0, b1, a)]) - 1
 
 
 @njit(cache=True)
 def _behind(far_block, near_block, s_in, s_out):
     """Whether, in every bin the two blocks share, the far one's s_in is at least the near
-    one's, and the near one's s_out at least its s_in (so a ray meeting the near face below
-    its top meets it there, not over it, and nothing nearer of the far one)."""
+    one's, and the near one's s_out at least its s_in (so a ray meeting the near one below
+    its top and before its far edge meets it nearer than any point of the far one)."""
     b0, b1 = max(far_block[5], near_block[5]), min(far_block[6], near_block[6])
     if b0 >= b1:
         return False
@@ -407,6 +443,32 @@ def _behind(far_block, near_block, s_in, s_out):
     for j in range(far_in.size):
         bad += (far_in[j] < near_in[j]) | (near_out[j] < near_in[j])
     return bad == 0
+
+
+@njit(cache=True)
+def _hides(hides, near_block, far_block, near_x, exit_x, c0, far_c0, far_c1, s_in, cos_bins):
+    """Per chunk of a block (its chunks [c0, ...) in near_x and exit_x) that lies in front
+    of a farther one (`_behind`; its chunks [far_c0, far_c1), none if narrow), a forward
+    distance such that a ray of the chunk that reaches the near block's top's height
+    before it meets the near block below its top and before its far edge, nearer than any
+    point of the far one: the larger of its smallest x of s_in (its face, below its top)
+    and the smallest of its own s_out and the far one's s_in (its face or its roof, in
+    front of the far one's face). Where the far one has no bins: inf. (Our addition: the
+    roof hides too, not only the face.)"""
+    b0, far_b0, far_b1 = near_block[5], far_block[5], far_block[6]
+    far_in = np.full(hides.size, math.inf)  # per chunk the far one's smallest x of s_in
+    if far_c0 < far_c1:  # its own chunks, on the same grid of bins
+        shift = b0 // CHUNK - far_b0 // CHUNK  # chunk c is the far one's chunk c + shift
+        for c in range(max(0, -shift), min(hides.size, far_c1 - far_c0 - shift)):
+            far_in[c] = near_x[far_c0 + c + shift]
+    else:  # narrow: from its bins
+        own_in = s_in[far_block[7] : far_block[7] + far_b1 - far_b0]
+        for b in range(max(b0, far_b0), min(near_block[6], far_b1)):
+            c = b // CHUNK - b0 // CHUNK
+            far_in[c] = min(far_in[c], own_in[b - far_b0] * cos_bins[b])
+    for c in range(hides.size):
+        hides[c] = max(near_x[c0 + c], min(exit_x[c0 + c], far_in[c]))
+    return hides
 
 
 @njit(cache=True, inline="always")
