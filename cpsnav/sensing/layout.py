@@ -290,8 +290,8 @@ def _spans(blocks, rise, s_near, chunk_start, near_x, far_x, exit_x, s_in, s_out
     shadow = np.zeros((height, 2), np.int64)  # the previous block's, per row (empty: 0, 0)
     most = 0
     for i in range(blocks.shape[0]):
-        most = max(most, chunk_start[blocks[i, 8] + 1] - chunk_start[blocks[i, 8]])
-    work = np.empty((5, most))  # the running bounds of _rows and _shadow, and what hides
+        most = max(most, _chunk_count(blocks[i, 5], blocks[i, 6] - blocks[i, 5]))
+    work = np.empty((6, most))  # running bounds (_rows, _shadow, _hidden), what hides
     drawn = np.zeros(blocks.shape[0], np.bool_)  # by its spans
     behind = False  # whether the block lies behind the previous one (`_behind`)
     for i in range(order.size):
@@ -323,6 +323,14 @@ def _spans(blocks, rise, s_near, chunk_start, near_x, far_x, exit_x, s_in, s_out
                 shadow[blocks[n, 0] : blocks[n, 2]] = 0
                 _shadow(shadow[r0:r1], r0, v_face, b0, b1, rise[k], hides, margin, neg_slope,
                         columns_of, work)
+    hidden = np.empty((height, 2), np.int64)  # (_hidden)
+    for i in range(order.size - 1):  # a taller one behind may hide this one's far part
+        k, n = order[i], order[i + 1]
+        far_c0, far_c1 = chunk_start[blocks[n, 8]], chunk_start[blocks[n, 8] + 1]
+        if drawn[k] and far_c0 < far_c1 and rise[n] > rise[k]:
+            _hidden(spans[row_of[k] : row_of[k + 1]], blocks[k], blocks[n], rise[k], rise[n],
+                    exit_x[far_c0:far_c1], s_in, cos_bins, margin, neg_slope, columns_of,
+                    work, hidden)
     for i in range(blocks.shape[0]):
         blocks[i, 8] = row_of[i] if drawn[i] else -1
     return spans
@@ -469,6 +477,114 @@ def _hides(hides, near_block, far_block, near_x, exit_x, c0, far_c0, far_c1, s_i
     for c in range(hides.size):
         hides[c] = max(near_x[c0 + c], min(exit_x[c0 + c], far_in[c]))
     return hides
+
+
+@njit(cache=True)
+def _hidden(spans, near_block, far_block, rise, far_rise, far_exit_x, s_in, cos_bins, margin,
+            neg_slope, columns_of, work, hidden):
+    """Leaves out of a block's spans (rows [v0, v0 + len(spans))) the columns in which the
+    next one, taller (far_rise > rise) and with chunks, surely hides it: in a downward row
+    above the block's v_face, the chunks (of the block's bins, all of them the far one's)
+    whose largest x of the far one's s_in, by the margin, lies before the row's x at the
+    block's top (so the ray is at the far one's face, or above it, before it comes down to
+    the block: the block's value is at least its top's depth, z_top, and the far one's face
+    nearer) and whose far one's smallest x of s_out, by the margin, lies beyond the row's x
+    at the far one's top (rows before the far one's v_face; so the ray does not pass over
+    it: its value is its face or its top's depth, nearer than z_top), around the chunks
+    where each holds widest. A row whose columns would then need three ranges keeps its
+    own. (Our addition: the spans' shadows are cast the other way too.)"""
+    v0, v_face, v1, b0, b1 = near_block[0], near_block[1], near_block[2], near_block[5], \
+        near_block[6]
+    far_v0, far_v_face, far_v1, far_b0, far_b1 = far_block[0], far_block[1], far_block[2], \
+        far_block[5], far_block[6]
+    r0, r1 = max(v0, far_v0), min(min(v_face, v1), far_v1)
+    if r0 >= r1:
+        return
+    n, grow, shrink = _chunk_count(b0, b1 - b0), 1 + margin, 1 - margin
+    enter, leave = work[4, :n], work[5, :n]  # per chunk: far s_in's largest x, s_out's least
+    far_in = s_in[far_block[7] : far_block[7] + far_b1 - far_b0]
+    shift = b0 // CHUNK - far_b0 // CHUNK  # chunk c is the far one's chunk c + shift
+    for c in range(n):
+        lo, hi = _chunk_edge(b0, b1, c), _chunk_edge(b0, b1, c + 1)
+        enter[c], leave[c] = math.inf, -math.inf
+        if far_b0 <= lo and hi <= far_b1:
+            own_in, own_cos = far_in[lo - far_b0 : hi - far_b0], cos_bins[lo:hi]
+            m0 = m1 = m2 = m3 = -math.inf
+            full = own_in.size - own_in.size % 4
+            for j in range(0, full, 4):  # (four running maxima at once, as _forward_range)
+                m0 = max(m0, own_in[j] * own_cos[j])
+                m1 = max(m1, own_in[j + 1] * own_cos[j + 1])
+                m2 = max(m2, own_in[j + 2] * own_cos[j + 2])
+                m3 = max(m3, own_in[j + 3] * own_cos[j + 3])
+            for j in range(full, own_in.size):
+                m0 = max(m0, own_in[j] * own_cos[j])
+            enter[c], leave[c] = max(max(m0, m1), max(m2, m3)), far_exit_x[c + shift]
+    cx, scale, tan_edge = columns_of
+    # Down the rows, the chunks [a, b) not passed over widen around the largest `leave`
+    # (rows from far_v_face on: all); up the rows, those behind the far face around the
+    # smallest `enter`.
+    peak = np.argmax(leave)
+    left, right = work[0, :n], work[1, :n]
+    left[peak] = right[peak] = leave[peak]
+    for c in range(peak - 1, -1, -1):
+        left[c] = min(left[c + 1], leave[c])
+    for c in range(peak + 1, n):
+        right[c] = min(right[c - 1], leave[c])
+    a, b = peak + 1, peak
+    for v in range(r0, r1):
+        slope = neg_slope[v]
+        if slope > 0 and v >= far_v_face:
+            a, b = 0, n
+        elif slope > 0:
+            x_top = -far_rise / slope
+            while a > 0 and left[a - 1] * shrink >= x_top:
+                a -= 1
+            while b < n and right[b] * shrink >= x_top:
+                b += 1
+        hidden[v, 0], hidden[v, 1] = (a, b) if slope > 0 else (0, 0)
+    peak = np.argmin(enter)
+    left[peak] = right[peak] = enter[peak]
+    for c in range(peak - 1, -1, -1):
+        left[c] = max(left[c + 1], enter[c])
+    for c in range(peak + 1, n):
+        right[c] = max(right[c - 1], enter[c])
+    a, b = peak + 1, peak
+    for v in range(r1 - 1, r0 - 1, -1):
+        slope = neg_slope[v]
+        if slope <= 0:
+            break
+        x_top = -rise / slope  # rises up the rows
+        while a > 0 and left[a - 1] * grow <= x_top:
+            a -= 1
+        while b < n and right[b] * grow <= x_top:
+            b += 1
+        lo, hi = max(a, hidden[v, 0]), min(b, hidden[v, 1])
+        if lo >= hi:
+            continue
+        # The chunks' columns, a column narrower each side, out of the row's two ranges.
+        q0 = _columns_below(cx, scale[v], tan_edge[_chunk_edge(b0, b1, hi)]) + 1
+        q1 = _columns_below(cx, scale[v], tan_edge[_chunk_edge(b0, b1, lo)]) - 1
+        if q0 < q1:
+            _leave_out(spans[v - v0], q0, q1)
+
+
+@njit(cache=True)
+def _leave_out(row, q0, q1):
+    """Columns [q0, q1) out of a spans row's two ranges, unless that needs three."""
+    kept = 0
+    out = row[3]  # (an empty range: out, out)
+    p0 = p1 = p2 = p3 = out
+    for part in range(0, 4, 2):
+        x, y = row[part], row[part + 1]
+        for lo, hi in ((x, min(y, q0)), (max(x, q1), y)):
+            if lo < hi:
+                if kept == 0:
+                    p0, p1 = lo, hi
+                elif kept == 1:
+                    p2, p3 = lo, hi
+                kept += 1
+    if kept <= 2:
+        row[0], row[1], row[2], row[3] = p0, p1, p2, p3
 
 
 @njit(cache=True, inline="always")
