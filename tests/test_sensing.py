@@ -434,6 +434,13 @@ LOW_ROWS = {  # obstacles one behind the other, below the camera: drawn exactly,
                               height=0.1 + 0.03 * k) for k in range(10)],
     "steps": [Box(center=(0.8 + 0.3 * k, 0.0), size=(0.3, 4.0), height=0.04 * (k + 1))
               for k in range(10)],
+    "overlapping boxes, falling": [Box(center=(0.8 + 0.3 * k, -0.1 * k), size=(0.5, 3.0),
+                                       yaw_deg=-25.0, height=0.37 - 0.03 * k)
+                                   for k in range(10)],
+    "narrow behind wide": [Box(center=(1.0, 0.0), size=(0.6, 4.0), yaw_deg=10.0, height=0.15),
+                           Box(center=(1.4, 0.3), size=(0.5, 0.8), height=0.3),
+                           Box(center=(1.9, -0.4), size=(0.6, 0.6), yaw_deg=40.0, height=0.2),
+                           Wall(start=(2.2, -3.0), end=(2.6, 3.0), height=0.35)],
     "mixed": [Cylinder(center=(0.8 + 0.35 * k, 0.3 * math.sin(k)), radius=0.15, height=0.2)
               for k in range(5)] + [Wall(start=(1.0, -1.0), end=(3.0, 2.0), height=0.35),
                                     Box(center=(2.5, -0.5), size=(0.4, 0.4))],
@@ -444,8 +451,9 @@ LOW_ROWS = {  # obstacles one behind the other, below the camera: drawn exactly,
 @pytest.mark.parametrize("scene", sorted(LOW_ROWS))
 def test_spans_leave_out_no_pixel_that_shows(scene, tilt, monkeypatch):
     # layout.py narrows each exactly drawn obstacle's rows to spans of columns (and leaves out
-    # those hidden behind a nearer one's face): the same frame, bit for bit, as the per-pixel
-    # test over each obstacle's whole image rectangle.
+    # those hidden behind a nearer one's face or roof, and a nearer one's far part hidden by a
+    # taller one behind it): the same frame, bit for bit, as the per-pixel test over each
+    # obstacle's whole image rectangle.
     from cpsnav.sensing import layout
 
     cfg = CFG.model_copy(update={"tilt_deg": tilt})
@@ -457,12 +465,16 @@ def test_spans_leave_out_no_pixel_that_shows(scene, tilt, monkeypatch):
 
     def whole_rectangles(*args):
         v_full, blocks, rise, spans = spans_of(*args)
-        in_spans = ((spans[:, 1] - spans[:, 0]) + (spans[:, 3] - spans[:, 2])).sum()
-        in_rectangles = ((blocks[:, 2] - blocks[:, 0]) * (blocks[:, 4] - blocks[:, 3])).sum()
-        tested.append((in_spans, in_rectangles))
+        in_spans = in_rectangles = 0
         for v0, _, v1, u0, u1, *_, row in blocks:
-            if row >= 0:  # (-1: a narrow block, drawn in its whole rectangle anyway)
-                spans[row : row + v1 - v0] = (u0, u1, u1, u1)
+            in_rectangles += (v1 - v0) * (u1 - u0)
+            if row >= 0:  # (-1: drawn in its whole rectangle anyway)
+                own = spans[row : row + v1 - v0]
+                in_spans += ((own[:, 1] - own[:, 0]) + (own[:, 3] - own[:, 2])).sum()
+                own[:] = (u0, u1, u1, u1)
+            else:
+                in_spans += (v1 - v0) * (u1 - u0)
+        tested.append((in_spans, in_rectangles))
         return v_full, blocks, rise, spans
 
     monkeypatch.setattr(layout, "layout", whole_rectangles)
@@ -470,3 +482,6 @@ def test_spans_leave_out_no_pixel_that_shows(scene, tilt, monkeypatch):
         assert np.array_equal(frame, DepthCamera(cfg).render(pose, obstacles))
     if scene == "diagonal walls" and tilt == 30.0:  # the benchmark's stress scene
         assert all(0 < spans < rectangles / 4 for spans, rectangles in tested)  # pixels tested
+    if scene == "overlapping boxes" and tilt == 30.0:  # the benchmark's ten low boxes: roofs
+        # hide (faces alone: about 0.5-0.7 of the rectangles' pixels)
+        assert all(0 < spans < 0.45 * rectangles for spans, rectangles in tested)
