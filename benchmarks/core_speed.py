@@ -10,8 +10,10 @@ the Fig. 20 scene (configs/paper/fig20_burst_loss.yaml) and on ten low walls dia
 across the view: every one drawn by the exact path over most of the image, once the
 costliest kind of scene found (random 10-obstacle scenes: median 1.2, the worst of 200 below
 2.4), with the layout's per-row spans (cpsnav/sensing/layout.py) about 1.5; and on ten
-overlapping low boxes rising one behind the other, each roof seen over the one in front
-(no face hides the next one's roof), the costliest scene now known.
+overlapping low boxes rising one behind the other, each roof seen over the one in front,
+the costliest scene now known (2.5-2.9 while only a nearer face hid a farther block; about
+2.3 since a nearer roof hides it too and a taller block behind hides the nearer one's far
+part).
 For information: the render without noise, and the guidance on millimetre frames
 (`step_mm`, as the guidance node calls it), and what rendering only the consumed pixels
 would cost (the guidance's ROI, the recorder's scaled frames).

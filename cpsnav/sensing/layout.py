@@ -24,13 +24,18 @@ Each bound holds on its own; a block takes the tighter of two:
   per column of the block its outer ones. Tighter where an obstacle's columns hold few of
   its bins (towards the image's corners).
 Per row (our addition, `_spans`), the same forward-distance bounds per chunk of CHUNK bins
-narrow a block's columns to the bins whose rays may meet it below its top and nearer than
-the floor; and where a nearer block is in front of it (in every bin they share, its s_in at
-least the nearer one's) the columns in which every ray surely meets that nearer block's
-face are left out: there the farther one is never the nearest. So a row of low walls one
-behind the other (seen from above: drawn exactly) costs about one test per pixel, not one
-per wall. A column left out changes no pixel. Blocks of fewer than SPAN_BINS bins keep
-their whole rectangle: for them the spans cost more per row than the tests they save.
+(chunks on one grid of bins for every obstacle) narrow a block's columns to the bins whose
+rays may meet it below its top and nearer than the floor. Where a nearer block is in front
+of it (in every bin they share, its s_in at least the nearer one's) the columns in which
+every ray surely comes down onto that nearer block, at its face or on its roof, before the
+farther one's face are left out (`_shadow`); where the farther one is taller, the columns
+in which every ray reaches its face before coming down to the nearer one's top, and does
+not pass over it, are left out of the nearer one's (`_hidden`). In either case the one
+left out is never the nearest. So a row of low walls one behind the other (seen from
+above: drawn exactly) costs about one test per pixel, not one per wall, and overlapping low
+boxes each taller than the one in front about as much. A column left out changes no pixel.
+Blocks of fewer than SPAN_BINS bins keep their whole rectangle (less the shadow of a wide
+one in front of them): for them the chunks cost more per row than the tests they save.
 """
 
 import math
@@ -60,6 +65,10 @@ def layout(first, count, offset, height, s_near, s_far, s_in, s_out, cos_bins, m
     # Per chunk the smallest x of s_in, the largest and the smallest of s_out.
     near_x, far_x, exit_x = np.empty((3, chunk_start[-1]))
     n_blocks, nearest_full, nearest_full_s = 0, math.inf, math.inf
+    row_step = math.inf  # the smallest step of neg_slope from one row to the next
+    if chunk_start[-1] > 0:
+        for v in range(neg_slope.size - 1):
+            row_step = min(row_step, neg_slope[v + 1] - neg_slope[v])
     for k in range(first.size):
         if count[k] == 0:
             continue
@@ -77,7 +86,11 @@ def layout(first, count, offset, height, s_near, s_far, s_in, s_out, cos_bins, m
         own_out, own_cos = s_out[offset[k] : offset[k] + count[k]], cos_bins[b0:b1]
         if count[k] >= SPAN_BINS:
             chunks = slice(chunk_start[k], chunk_start[k + 1])
-            x_near, x_far = _forward_range(own_in, own_out, own_cos, b0 % CHUNK,
+            # Its roof's chunk minima only where it spans two rows or more (thin walls' not)
+            mid = count[k] // 2
+            roof = 0 < own_in[mid] < own_out[mid] and \
+                -top * (1 / own_in[mid] - 1 / own_out[mid]) > 2 * row_step
+            x_near, x_far = _forward_range(own_in, own_out, own_cos, b0 % CHUNK, roof,
                                            near_x[chunks], far_x[chunks], exit_x[chunks])
         else:
             x_near, x_far = _forward_extent(own_in, own_out, own_cos)
@@ -120,17 +133,28 @@ def _chunk_edge(b0, b1, c):
 
 
 @njit(cache=True)
-def _forward_range(own_in, own_out, cos_bins, base, near_x, far_x, exit_x):
+def _forward_range(own_in, own_out, cos_bins, base, roof, near_x, far_x, exit_x):
     """The smallest forward distance at which the bins' centre rays enter, the largest at
     which they leave (bins they miss: s_in = inf, s_out = -inf); per chunk into near_x,
-    far_x the same, into exit_x the smallest at which they leave (the bins' first, `base`
-    bins into its chunk). (Four running minima and maxima per chunk, not one: a minimum
-    does not depend on the order it is taken in, and four run at once.)"""
+    far_x the same, into exit_x the smallest at which they leave if `roof` (-inf if not:
+    _hides then takes the face alone); the bins' first lies `base` bins into its chunk.
+    (Four running minima and maxima per chunk, not one: a minimum does not depend on the
+    order it is taken in, and four run at once.)"""
     for c in range(near_x.size):
         o, end = max(c * CHUNK - base, 0), min(c * CHUNK + CHUNK - base, own_in.size)
         n0 = n1 = n2 = n3 = e0 = e1 = e2 = e3 = math.inf
         f0 = f1 = f2 = f3 = -math.inf
-        if end - o == CHUNK:
+        if end - o == CHUNK and not roof:
+            for j in range(o, end, 4):
+                n0, f0 = min(n0, own_in[j] * cos_bins[j]), max(f0, own_out[j] * cos_bins[j])
+                n1 = min(n1, own_in[j + 1] * cos_bins[j + 1])
+                f1 = max(f1, own_out[j + 1] * cos_bins[j + 1])
+                n2 = min(n2, own_in[j + 2] * cos_bins[j + 2])
+                f2 = max(f2, own_out[j + 2] * cos_bins[j + 2])
+                n3 = min(n3, own_in[j + 3] * cos_bins[j + 3])
+                f3 = max(f3, own_out[j + 3] * cos_bins[j + 3])
+            e0 = -math.inf
+        elif end - o == CHUNK:
             for j in range(o, end, 4):
                 n0 = min(n0, own_in[j] * cos_bins[j])
                 n1 = min(n1, own_in[j + 1] * cos_bins[j + 1])
@@ -146,7 +170,7 @@ def _forward_range(own_in, own_out, cos_bins, base, near_x, far_x, exit_x):
                 x0 = own_out[j] * cos_bins[j]
                 f0, e0 = max(f0, x0), min(e0, x0)
         near_x[c], far_x[c] = min(min(n0, n1), min(n2, n3)), max(max(f0, f1), max(f2, f3))
-        exit_x[c] = min(min(e0, e1), min(e2, e3))
+        exit_x[c] = min(min(e0, e1), min(e2, e3)) if roof else -math.inf
     x_near, x_far = math.inf, -math.inf
     for c in range(near_x.size):
         x_near, x_far = min(x_near, near_x[c]), max(x_far, far_x[c])
