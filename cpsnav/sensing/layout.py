@@ -63,7 +63,12 @@ def layout(first, count, offset, height, s_near, s_far, s_in, s_out, cos_bins, m
         n_chunks = _chunk_count(first[k], count[k]) if count[k] >= SPAN_BINS else 0
         chunk_start[k + 1] = chunk_start[k] + n_chunks
     # Per chunk the smallest x of s_in, the largest and the smallest of s_out.
-    near_x, far_x, exit_x = np.empty((3, chunk_start[-1]))
+    near_x, far_x, exit_x, enter_x = np.empty((4, chunk_start[-1]))
+    roofs = np.zeros(first.size, np.bool_)  # whose roof hides (_hides)
+    lowest = math.inf  # the lowest top of an obstacle seen
+    for k in range(first.size):
+        if count[k] > 0:
+            lowest = min(lowest, height[k])
     n_blocks, nearest_full, nearest_full_s = 0, math.inf, math.inf
     row_step = math.inf  # the smallest step of neg_slope from one row to the next
     if chunk_start[-1] > 0:
@@ -90,8 +95,15 @@ def layout(first, count, offset, height, s_near, s_far, s_in, s_out, cos_bins, m
             mid = count[k] // 2
             roof = 0 < own_in[mid] < own_out[mid] and \
                 -top * (1 / own_in[mid] - 1 / own_out[mid]) > 2 * row_step
-            x_near, x_far = _forward_range(own_in, own_out, own_cos, b0 % CHUNK, roof,
-                                           near_x[chunks], far_x[chunks], exit_x[chunks])
+            if roof or height[k] > lowest:  # (_hides, _hidden)
+                x_near, x_far = _forward_range_roof(own_in, own_out, own_cos, b0 % CHUNK,
+                                                    near_x[chunks], far_x[chunks],
+                                                    exit_x[chunks], enter_x[chunks])
+            else:  # a thin wall's roof, or the lowest: the face alone (_hides)
+                x_near, x_far = _forward_range(own_in, own_out, own_cos, b0 % CHUNK,
+                                               near_x[chunks], far_x[chunks])
+                exit_x[chunks] = -math.inf
+            roofs[k] = roof
         else:
             x_near, x_far = _forward_extent(own_in, own_out, own_cos)
         v0, v_face, v1 = _forward_rows(top, x_near, x_far, margin, mount_height, neg_slope)
@@ -114,8 +126,8 @@ def layout(first, count, offset, height, s_near, s_far, s_in, s_out, cos_bins, m
         return v_full, blocks, rise, np.empty((0, 4), np.int64)
     height = neg_slope.size
     columns_of = (columns_of[0], columns_of[1 : 1 + height], columns_of[1 + height :])
-    spans = _spans(blocks, rise, s_near, chunk_start, near_x, far_x, exit_x, s_in, s_out,
-                   cos_bins, margin, mount_height, neg_slope, columns_of)
+    spans = _spans(blocks, rise, s_near, chunk_start, near_x, far_x, exit_x, enter_x, roofs,
+                   s_in, s_out, cos_bins, margin, mount_height, neg_slope, columns_of)
     return v_full, blocks, rise, spans
 
 
@@ -133,19 +145,18 @@ def _chunk_edge(b0, b1, c):
 
 
 @njit(cache=True)
-def _forward_range(own_in, own_out, cos_bins, base, roof, near_x, far_x, exit_x):
+def _forward_range(own_in, own_out, cos_bins, base, near_x, far_x):
     """The smallest forward distance at which the bins' centre rays enter, the largest at
-    which they leave (bins they miss: s_in = inf, s_out = -inf); per chunk into near_x,
-    far_x the same, into exit_x the smallest at which they leave if `roof` (-inf if not:
-    _hides then takes the face alone); the bins' first lies `base` bins into its chunk.
-    (Four running minima and maxima per chunk, not one: a minimum does not depend on the
-    order it is taken in, and four run at once.)"""
+    which they leave (bins they miss: s_in = inf, s_out = -inf); the same per chunk into
+    near_x, far_x (the bins' first lies `base` bins into its chunk). (Four running minima
+    and maxima per chunk, not one: a minimum does not depend on the order it is taken in,
+    and four run at once.)"""
     for c in range(near_x.size):
         o, end = max(c * CHUNK - base, 0), min(c * CHUNK + CHUNK - base, own_in.size)
-        n0 = n1 = n2 = n3 = e0 = e1 = e2 = e3 = math.inf
+        n0 = n1 = n2 = n3 = math.inf
         f0 = f1 = f2 = f3 = -math.inf
-        if end - o == CHUNK and not roof:
-            for j in range(o, end, 4):
+        if end - o == CHUNK:
+            for j in range(o, o + CHUNK, 4):
                 n0, f0 = min(n0, own_in[j] * cos_bins[j]), max(f0, own_out[j] * cos_bins[j])
                 n1 = min(n1, own_in[j + 1] * cos_bins[j + 1])
                 f1 = max(f1, own_out[j + 1] * cos_bins[j + 1])
@@ -153,24 +164,37 @@ def _forward_range(own_in, own_out, cos_bins, base, roof, near_x, far_x, exit_x)
                 f2 = max(f2, own_out[j + 2] * cos_bins[j + 2])
                 n3 = min(n3, own_in[j + 3] * cos_bins[j + 3])
                 f3 = max(f3, own_out[j + 3] * cos_bins[j + 3])
-            e0 = -math.inf
-        elif end - o == CHUNK:
-            for j in range(o, end, 4):
-                n0 = min(n0, own_in[j] * cos_bins[j])
-                n1 = min(n1, own_in[j + 1] * cos_bins[j + 1])
-                n2 = min(n2, own_in[j + 2] * cos_bins[j + 2])
-                n3 = min(n3, own_in[j + 3] * cos_bins[j + 3])
-                x0, x1 = own_out[j] * cos_bins[j], own_out[j + 1] * cos_bins[j + 1]
-                x2, x3 = own_out[j + 2] * cos_bins[j + 2], own_out[j + 3] * cos_bins[j + 3]
-                f0, f1, f2, f3 = max(f0, x0), max(f1, x1), max(f2, x2), max(f3, x3)
-                e0, e1, e2, e3 = min(e0, x0), min(e1, x1), min(e2, x2), min(e3, x3)
         else:
             for j in range(o, end):
-                n0 = min(n0, own_in[j] * cos_bins[j])
-                x0 = own_out[j] * cos_bins[j]
-                f0, e0 = max(f0, x0), min(e0, x0)
+                n0, f0 = min(n0, own_in[j] * cos_bins[j]), max(f0, own_out[j] * cos_bins[j])
         near_x[c], far_x[c] = min(min(n0, n1), min(n2, n3)), max(max(f0, f1), max(f2, f3))
-        exit_x[c] = min(min(e0, e1), min(e2, e3)) if roof else -math.inf
+    x_near, x_far = math.inf, -math.inf
+    for c in range(near_x.size):
+        x_near, x_far = min(x_near, near_x[c]), max(x_far, far_x[c])
+    return x_near, x_far
+
+
+@njit(cache=True)
+def _forward_range_roof(own_in, own_out, cos_bins, base, near_x, far_x, exit_x, enter_x):
+    """_forward_range, and per chunk into exit_x the smallest forward distance at which the
+    bins' centre rays leave, into enter_x the largest at which they enter (two running
+    extremes of each at once: more would spill)."""
+    for c in range(near_x.size):
+        o, end = max(c * CHUNK - base, 0), min(c * CHUNK + CHUNK - base, own_in.size)
+        n0 = n1 = e0 = e1 = math.inf
+        f0 = f1 = g0 = g1 = -math.inf
+        if end - o == CHUNK:
+            for j in range(o, o + CHUNK, 2):
+                p0, p1 = own_in[j] * cos_bins[j], own_in[j + 1] * cos_bins[j + 1]
+                x0, x1 = own_out[j] * cos_bins[j], own_out[j + 1] * cos_bins[j + 1]
+                n0, n1, g0, g1 = min(n0, p0), min(n1, p1), max(g0, p0), max(g1, p1)
+                f0, f1, e0, e1 = max(f0, x0), max(f1, x1), min(e0, x0), min(e1, x1)
+        else:
+            for j in range(o, end):
+                p0, x0 = own_in[j] * cos_bins[j], own_out[j] * cos_bins[j]
+                n0, g0, f0, e0 = min(n0, p0), max(g0, p0), max(f0, x0), min(e0, x0)
+        near_x[c], far_x[c] = min(n0, n1), max(f0, f1)
+        exit_x[c], enter_x[c] = min(e0, e1), max(g0, g1)
     x_near, x_far = math.inf, -math.inf
     for c in range(near_x.size):
         x_near, x_far = min(x_near, near_x[c]), max(x_far, far_x[c])
@@ -294,7 +318,8 @@ def _columns(bin_rtl, b0, b1, v0, v1):
 
 
 @njit(cache=True)
-def _spans(blocks, rise, s_near, chunk_start, near_x, far_x, exit_x, s_in, s_out, cos_bins,
+def _spans(blocks, rise, s_near, chunk_start, near_x, far_x, exit_x, enter_x, roofs, s_in,
+           s_out, cos_bins,
            margin, mount_height, neg_slope, columns_of):
     """Per row of each block, the columns it is drawn in: two ranges (u0, u1, u2, u3) per
     row, the block's rows at span_row (set into blocks[:, 8], which holds the obstacle
@@ -341,9 +366,11 @@ def _spans(blocks, rise, s_near, chunk_start, near_x, far_x, exit_x, s_in, s_out
             r0, r1 = max(v0, blocks[n, 0]), min(v1, blocks[n, 2])
             behind = r0 < r1 and _behind(blocks[n], blocks[k], s_in, s_out)
             if behind:
-                hides = _hides(work[4, : c1 - c0], blocks[k], blocks[n], near_x, exit_x, c0,
-                               chunk_start[blocks[n, 8]], chunk_start[blocks[n, 8] + 1], s_in,
-                               cos_bins)
+                hides = near_x[chunks]  # its face (a thin wall's roof adds nothing)
+                if roofs[blocks[k, 8]]:
+                    hides = _hides(work[4, : c1 - c0], blocks[k], blocks[n], near_x, exit_x,
+                                   c0, chunk_start[blocks[n, 8]], chunk_start[blocks[n, 8] + 1],
+                                   s_in, cos_bins)
                 shadow[blocks[n, 0] : blocks[n, 2]] = 0
                 _shadow(shadow[r0:r1], r0, v_face, b0, b1, rise[k], hides, margin, neg_slope,
                         columns_of, work)
@@ -353,8 +380,8 @@ def _spans(blocks, rise, s_near, chunk_start, near_x, far_x, exit_x, s_in, s_out
         far_c0, far_c1 = chunk_start[blocks[n, 8]], chunk_start[blocks[n, 8] + 1]
         if drawn[k] and far_c0 < far_c1 and rise[n] > rise[k]:
             _hidden(spans[row_of[k] : row_of[k + 1]], blocks[k], blocks[n], rise[k], rise[n],
-                    exit_x[far_c0:far_c1], s_in, cos_bins, margin, neg_slope, columns_of,
-                    work, hidden)
+                    enter_x[far_c0:far_c1], exit_x[far_c0:far_c1], margin, neg_slope,
+                    columns_of, work, hidden)
     for i in range(blocks.shape[0]):
         blocks[i, 8] = row_of[i] if drawn[i] else -1
     return spans
@@ -504,7 +531,7 @@ def _hides(hides, near_block, far_block, near_x, exit_x, c0, far_c0, far_c1, s_i
 
 
 @njit(cache=True)
-def _hidden(spans, near_block, far_block, rise, far_rise, far_exit_x, s_in, cos_bins, margin,
+def _hidden(spans, near_block, far_block, rise, far_rise, far_enter_x, far_exit_x, margin,
             neg_slope, columns_of, work, hidden):
     """Leaves out of a block's spans (rows [v0, v0 + len(spans))) the columns in which the
     next one, taller (far_rise > rise) and with chunks, surely hides it: in a downward row
@@ -526,23 +553,12 @@ def _hidden(spans, near_block, far_block, rise, far_rise, far_exit_x, s_in, cos_
         return
     n, grow, shrink = _chunk_count(b0, b1 - b0), 1 + margin, 1 - margin
     enter, leave = work[4, :n], work[5, :n]  # per chunk: far s_in's largest x, s_out's least
-    far_in = s_in[far_block[7] : far_block[7] + far_b1 - far_b0]
     shift = b0 // CHUNK - far_b0 // CHUNK  # chunk c is the far one's chunk c + shift
-    for c in range(n):
+    for c in range(n):  # (the far one's chunk holds the block's bins of it, and may more)
         lo, hi = _chunk_edge(b0, b1, c), _chunk_edge(b0, b1, c + 1)
         enter[c], leave[c] = math.inf, -math.inf
         if far_b0 <= lo and hi <= far_b1:
-            own_in, own_cos = far_in[lo - far_b0 : hi - far_b0], cos_bins[lo:hi]
-            m0 = m1 = m2 = m3 = -math.inf
-            full = own_in.size - own_in.size % 4
-            for j in range(0, full, 4):  # (four running maxima at once, as _forward_range)
-                m0 = max(m0, own_in[j] * own_cos[j])
-                m1 = max(m1, own_in[j + 1] * own_cos[j + 1])
-                m2 = max(m2, own_in[j + 2] * own_cos[j + 2])
-                m3 = max(m3, own_in[j + 3] * own_cos[j + 3])
-            for j in range(full, own_in.size):
-                m0 = max(m0, own_in[j] * own_cos[j])
-            enter[c], leave[c] = max(max(m0, m1), max(m2, m3)), far_exit_x[c + shift]
+            enter[c], leave[c] = far_enter_x[c + shift], far_exit_x[c + shift]
     cx, scale, tan_edge = columns_of
     # Down the rows, the chunks [a, b) not passed over widen around the largest `leave`
     # (rows from far_v_face on: all); up the rows, those behind the far face around the
