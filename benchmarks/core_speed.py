@@ -11,8 +11,8 @@ across the view: every one drawn by the exact path over most of the image, once 
 costliest kind of scene found (random 10-obstacle scenes: median 1.2, the worst of 200 below
 2.4), with the layout's per-row spans (cpsnav/sensing/layout.py) about 1.5; and on ten
 overlapping low boxes rising one behind the other, each roof seen over the one in front,
-the costliest scene now known (2.5-2.9 while only a nearer face hid a farther block; about
-2.3 since a nearer roof hides it too and a taller block behind hides the nearer one's far
+the costliest scene now known (2.4-2.9 while only a nearer face hid a farther block; 2.2-2.35
+since a nearer roof hides it too and a taller block behind hides the nearer one's far
 part).
 For information: the render without noise, and the guidance on millimetre frames
 (`step_mm`, as the guidance node calls it), and what rendering only the consumed pixels

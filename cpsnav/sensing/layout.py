@@ -536,14 +536,15 @@ def _hidden(spans, near_block, far_block, rise, far_rise, far_enter_x, far_exit_
     """Leaves out of a block's spans (rows [v0, v0 + len(spans))) the columns in which the
     next one, taller (far_rise > rise) and with chunks, surely hides it: in a downward row
     above the block's v_face, the chunks (of the block's bins, all of them the far one's)
-    whose largest x of the far one's s_in, by the margin, lies before the row's x at the
-    block's top (so the ray is at the far one's face, or above it, before it comes down to
-    the block: the block's value is at least its top's depth, z_top, and the far one's face
-    nearer) and whose far one's smallest x of s_out, by the margin, lies beyond the row's x
-    at the far one's top (rows before the far one's v_face; so the ray does not pass over
-    it: its value is its face or its top's depth, nearer than z_top), around the chunks
-    where each holds widest. A row whose columns would then need three ranges keeps its
-    own. (Our addition: the spans' shadows are cast the other way too.)"""
+    whose far one's largest x of s_in (far_enter_x, over all its bins of the chunk), by the
+    margin, lies before the row's x at the block's top (so the ray is at the far one's
+    face, or above it, before it comes down to the block: the block's value is at least
+    its top's depth, z_top, and the far one's face nearer) and whose far one's smallest x
+    of s_out (far_exit_x), by the margin, lies beyond the row's x at the far one's top
+    (rows before the far one's v_face; so the ray does not pass over it: its value is its
+    face or its top's depth, nearer than z_top), around the chunks where each holds
+    widest. A row whose columns would then need three ranges keeps its own. (Our
+    addition: the spans' shadows are cast the other way too.)"""
     v0, v_face, v1, b0, b1 = near_block[0], near_block[1], near_block[2], near_block[5], \
         near_block[6]
     far_v0, far_v_face, far_v1, far_b0, far_b1 = far_block[0], far_block[1], far_block[2], \
