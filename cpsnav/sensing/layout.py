@@ -168,6 +168,12 @@ def _forward_range(own_in, own_out, cos_bins, base, near_x, far_x):
             for j in range(o, end):
                 n0, f0 = min(n0, own_in[j] * cos_bins[j]), max(f0, own_out[j] * cos_bins[j])
         near_x[c], far_x[c] = min(min(n0, n1), min(n2, n3)), max(max(f0, f1), max(f2, f3))
+    return _overall_range(near_x, far_x)
+
+
+@njit(cache=True, inline="always")
+def _overall_range(near_x, far_x):
+    """The smallest of near_x and the largest of far_x: the whole obstacle's per-chunk range."""
     x_near, x_far = math.inf, -math.inf
     for c in range(near_x.size):
         x_near, x_far = min(x_near, near_x[c]), max(x_far, far_x[c])
@@ -178,7 +184,8 @@ def _forward_range(own_in, own_out, cos_bins, base, near_x, far_x):
 def _forward_range_roof(own_in, own_out, cos_bins, base, near_x, far_x, exit_x, enter_x):
     """_forward_range, and per chunk into exit_x the smallest forward distance at which the
     bins' centre rays leave, into enter_x the largest at which they enter (two running
-    extremes of each at once: more would spill)."""
+    extremes of each at once: more would spill). A function of its own: one loop for both,
+    with the roof's extremes optional, ran about 10 us a frame slower on the plain path."""
     for c in range(near_x.size):
         o, end = max(c * CHUNK - base, 0), min(c * CHUNK + CHUNK - base, own_in.size)
         n0 = n1 = e0 = e1 = math.inf
@@ -195,10 +202,7 @@ def _forward_range_roof(own_in, own_out, cos_bins, base, near_x, far_x, exit_x, 
                 n0, g0, f0, e0 = min(n0, p0), max(g0, p0), max(f0, x0), min(e0, x0)
         near_x[c], far_x[c] = min(n0, n1), max(f0, f1)
         exit_x[c], enter_x[c] = min(e0, e1), max(g0, g1)
-    x_near, x_far = math.inf, -math.inf
-    for c in range(near_x.size):
-        x_near, x_far = min(x_near, near_x[c]), max(x_far, far_x[c])
-    return x_near, x_far
+    return _overall_range(near_x, far_x)
 
 
 @njit(cache=True)
@@ -427,11 +431,7 @@ def _rows(spans, v0, v_face, u0, u1, b0, b1, rise, near_x, far_x, shadow, margin
         a, b = 0, n
         if slope > 0:  # a downward row
             if v < v_face and rise < 0:
-                x_top = -rise / slope
-                while top_a > 0 and top_lo[top_a - 1] * grow >= x_top:
-                    top_a -= 1
-                while top_b < n and top_hi[top_b] * grow >= x_top:
-                    top_b += 1
+                top_a, top_b = _widen(top_a, top_b, top_lo, top_hi, grow, -rise / slope, True)
                 a, b = top_a, top_b
             x_floor = mount_height / slope
             while floor_a < n and not floor_lo[floor_a] * shrink < x_floor:
@@ -462,14 +462,8 @@ def _shadow(shadow, v0, v_face, b0, b1, rise, hides, margin, neg_slope, columns_
     roof, nearer than the next one's face."""
     n, shrink = hides.size, 1 - margin
     cx, scale, tan_edge = columns_of
-    peak = np.argmax(hides)
-    # Chunks [c, peak] hold a hides of at least left[c], [peak, c] right[c].
     left, right = work[0, :n], work[1, :n]
-    left[peak] = right[peak] = hides[peak]
-    for c in range(peak - 1, -1, -1):
-        left[c] = min(left[c + 1], hides[c])
-    for c in range(peak + 1, n):
-        right[c] = min(right[c - 1], hides[c])
+    peak = _outward_bounds(hides, left, right, True)
     a, b = peak + 1, peak  # chunks [a, b): widen down the rows
     for r in range(shadow.shape[0]):
         v = v0 + r
@@ -477,11 +471,7 @@ def _shadow(shadow, v0, v_face, b0, b1, rise, hides, margin, neg_slope, columns_
         if v >= v_face:
             a, b = 0, n
         elif rise < 0 and slope > 0:
-            x_top = -rise / slope
-            while a > 0 and left[a - 1] * shrink >= x_top:
-                a -= 1
-            while b < n and right[b] * shrink >= x_top:
-                b += 1
+            a, b = _widen(a, b, left, right, shrink, -rise / slope, True)
         if a < b:  # the chunks' columns, a column narrower each side
             shadow[r, 0] = _columns_below(cx, scale[v], tan_edge[_chunk_edge(b0, b1, b)]) + 1
             shadow[r, 1] = _columns_below(cx, scale[v], tan_edge[_chunk_edge(b0, b1, a)]) - 1
@@ -564,41 +554,24 @@ def _hidden(spans, near_block, far_block, rise, far_rise, far_enter_x, far_exit_
     # Down the rows, the chunks [a, b) not passed over widen around the largest `leave`
     # (rows from far_v_face on: all); up the rows, those behind the far face around the
     # smallest `enter`.
-    peak = np.argmax(leave)
     left, right = work[0, :n], work[1, :n]
-    left[peak] = right[peak] = leave[peak]
-    for c in range(peak - 1, -1, -1):
-        left[c] = min(left[c + 1], leave[c])
-    for c in range(peak + 1, n):
-        right[c] = min(right[c - 1], leave[c])
+    peak = _outward_bounds(leave, left, right, True)
     a, b = peak + 1, peak
     for v in range(r0, r1):
         slope = neg_slope[v]
         if slope > 0 and v >= far_v_face:
             a, b = 0, n
         elif slope > 0:
-            x_top = -far_rise / slope
-            while a > 0 and left[a - 1] * shrink >= x_top:
-                a -= 1
-            while b < n and right[b] * shrink >= x_top:
-                b += 1
+            a, b = _widen(a, b, left, right, shrink, -far_rise / slope, True)
         hidden[v, 0], hidden[v, 1] = (a, b) if slope > 0 else (0, 0)
-    peak = np.argmin(enter)
-    left[peak] = right[peak] = enter[peak]
-    for c in range(peak - 1, -1, -1):
-        left[c] = max(left[c + 1], enter[c])
-    for c in range(peak + 1, n):
-        right[c] = max(right[c - 1], enter[c])
+    peak = _outward_bounds(enter, left, right, False)
     a, b = peak + 1, peak
     for v in range(r1 - 1, r0 - 1, -1):
         slope = neg_slope[v]
         if slope <= 0:
             break
-        x_top = -rise / slope  # rises up the rows
-        while a > 0 and left[a - 1] * grow <= x_top:
-            a -= 1
-        while b < n and right[b] * grow <= x_top:
-            b += 1
+        # the row's x at the block's top rises up the rows
+        a, b = _widen(a, b, left, right, grow, -rise / slope, False)
         lo, hi = max(a, hidden[v, 0]), min(b, hidden[v, 1])
         if lo >= hi:
             continue
@@ -607,6 +580,38 @@ def _hidden(spans, near_block, far_block, rise, far_rise, far_enter_x, far_exit_
         q1 = _columns_below(cx, scale[v], tan_edge[_chunk_edge(b0, b1, lo)]) - 1
         if q0 < q1:
             _leave_out(spans[v - v0], q0, q1)
+
+
+@njit(cache=True)
+def _outward_bounds(values, left, right, largest):
+    """From the chunk where `values` is largest (`largest`; else least) outward: left[c] the
+    least (else largest) of values over chunks [c, peak], right[c] over [peak, c]. Returns
+    peak."""
+    peak = np.argmax(values) if largest else np.argmin(values)
+    left[peak] = right[peak] = values[peak]
+    for c in range(peak - 1, -1, -1):
+        left[c] = min(left[c + 1], values[c]) if largest else max(left[c + 1], values[c])
+    for c in range(peak + 1, values.size):
+        right[c] = min(right[c - 1], values[c]) if largest else max(right[c - 1], values[c])
+    return peak
+
+
+@njit(cache=True, inline="always")
+def _widen(a, b, left, right, factor, x, largest):
+    """Chunks [a, b), widened while the bound of the next chunk out (left[a - 1], right[b];
+    e.g. _outward_bounds') times `factor` is at least x (`largest`; else at most x)."""
+    n = right.size
+    if largest:
+        while a > 0 and left[a - 1] * factor >= x:
+            a -= 1
+        while b < n and right[b] * factor >= x:
+            b += 1
+    else:
+        while a > 0 and left[a - 1] * factor <= x:
+            a -= 1
+        while b < n and right[b] * factor <= x:
+            b += 1
+    return a, b
 
 
 @njit(cache=True)
