@@ -1,12 +1,12 @@
 """The versions a run's content hash depends on: Python and the distributions that compute
-it (cpsnav, numpy, pymunk, opencv). Recorded in run.mcap and summary.json; `cpsnav verify`
-warns when the current environment differs."""
+it (cpsnav, numpy, pymunk, opencv, xxhash). Recorded in run.mcap and summary.json; `cpsnav
+verify` warns when the current environment differs."""
 
 import functools
 import platform
 from importlib import metadata
 
-HASHED = ("cpsnav", "numpy", "pymunk", "opencv-python-headless")
+HASHED = ("cpsnav", "numpy", "pymunk", "opencv-python-headless", "xxhash")
 
 
 def versions(distributions: tuple[str, ...] = HASHED) -> dict[str, str]:

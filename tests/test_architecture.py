@@ -28,17 +28,20 @@ CMD = "controller.cmd->plant.cmd"
 # sigma_z in plain float32 operations instead of cv2.addWeighted (fused multiply-adds in its
 # vector body, not in its scalar tail) moves a pixel by 1 mm in about 1 frame of 180
 # (two_obstacles: 5 pixels in 901 frames); the noise-free frames are bit for bit the same.
+# Issue 15's payload digest (cpsnav.payload_digest: XXH3-128 in place of sha256) changed all,
+# and nothing else did: with sha256 put back as the payload digest, every run gave its
+# previous hash here.
 PINNED = {
-    "controller_restart": "0d717387d8baca8d5dc9d82fd2c53643be80d2c0bba160940f4ecb785d50fc82",
-    "fig18_no_loss": "eab85707d9ebdb6c7180d0f9fac50f891c4a5095f97b6ea74a54a960e2a54dea",
-    "fig19_random_loss": "5097043ed02febbfa13bb7d73526a73d3ef59ea7773c3e768d85dd4ee203c20d",
-    "fig20_burst_loss": "06033b581c236ae650ba8f480a251ffb49bf7aec14a6752280ae1854aaf228de",
-    "fig21_comparison": "a5d441654b44fff4c70f5b1441278459ecd877599398dffd3c2d69432cb16870",
-    "section7_circle": "f14790548bd6af6acfd2b41b773f616c3e4a68325b5cd62606198bfd98ae747e",
-    "section7_line": "a5d032a6f578861e90e70d0df43ee980bdfe988eb8c8b9be435b1c8ee15914c2",
-    "section7_random": "8832ba33ea5c6934b7619e5ffe6f31ea9d83e25fab5791357b09d42f971563c7",
-    "section7_setpoint": "008edc6e3d4165e7f75697fad79a8349c2554553ea34dfdc8d211aaa409fc008",
-    "two_obstacles": "d3581950edc25c74f50084657853fcac5584187b4d951b70432705eee1db317f",
+    "controller_restart": "43ad8c4c40716b5bb7764ae5e69f07afbc5357a69bea445485f8c1ba047715a7",
+    "fig18_no_loss": "1213eb9ccf5a73aa9cf20734e48d7776247f07fe234517627a504255bd8ebb6d",
+    "fig19_random_loss": "2971f8077b28bcda17c48208094d7d2cd31e8013ce759647ea1501c770e6a12d",
+    "fig20_burst_loss": "591d130b6c5a03755849f1c4d81a2a81e9de9fe2392956ae152b737317931fd8",
+    "fig21_comparison": "44ef3e3dc6e90ec5f58eb28f663749c5d76d5d3cace5e04653528f3170a74fb2",
+    "section7_circle": "e029428e0a5846045090310d4e1ba68789d2826bc44c90a373e5bbe95e3ddecb",
+    "section7_line": "ad4a8aa5933beb3e85b9f20d614895d9787cb44a2dc91c7387c6d23c2b475a04",
+    "section7_random": "22b87380d5065d9607612cc84c48c985b22f6c774fe64ccc69205e6585dcbe0e",
+    "section7_setpoint": "f7c0be3dfdfcea7bda85324634dbfc71ff80301204db0f7f465347ed229cc174",
+    "two_obstacles": "aac567d5f657e8c351c9a062c96be210395459e7fb523bb28258afd30481e16d",
 }
 
 

@@ -2,11 +2,11 @@
 exchange batches and bulks in random orders, published as the agents publish them, give the
 central scheduler's content, step inboxes included; misuse is an error."""
 
-import hashlib
 from collections import deque
 
 import numpy as np
 import pytest
+import xxhash
 from test_lockstep import drive, fake_nodes, lossy_config
 
 from channel.records import FateRecord
@@ -16,7 +16,6 @@ from cpsnav.errors import Rejected
 from cpsnav.faults import crc
 from cpsnav.nodes import resolve_graph
 from cpsnav.runtime import wire
-from cpsnav.runtime.digests import CHUNK, Digests
 from cpsnav.runtime.outbox import BULK_BYTES, Outbox, Pending
 from cpsnav.runtime.peer import PeerSchedule
 from cpsnav.runtime.sink import ListSink
@@ -202,7 +201,7 @@ def test_a_bulk_goes_out_once_it_holds_bulk_bytes():
 
 def _sensor_bulks(config, frames: int) -> list[tuple[int, list, list]]:
     """The sensor's outbox (with the run's recording) fed `frames` distinct frames, a step
-    each, idle between them: the (progress, chunks, emits) of every bulk it publishes,
+    each: the (progress, chunks, emits) of every bulk it publishes,
     checked to hold every emit before its progress and none before the last; batches checked
     to carry the frames themselves."""
     graph = resolve_graph(config)
@@ -215,8 +214,6 @@ def _sensor_bulks(config, frames: int) -> list[tuple[int, list, list]]:
         data = bytes([seq]) * 1000
         item = wire.Item("frame", t, seq, len(data), crc(data))
         due = outbox.add([item], [data], sched.route([item]))
-        while outbox.digesting:
-            due += outbox.digest_step()
         for stream, progress, (chunks, emits, _) in due:
             if stream == "batch":
                 assert chunks == [data] and emits == [item]
@@ -243,7 +240,7 @@ def test_a_bulk_carries_the_frames_the_recorder_does_not_write_as_their_digests(
         data = bytes([item.seq]) * 1000
         assert item.crc == crc(data)  # the message's, digest or not
         if item.digest:
-            assert item.length == wire.DIGEST_BYTES and chunk == hashlib.sha256(data).digest()
+            assert item.length == wire.DIGEST_BYTES and chunk == xxhash.xxh3_128_digest(data)
         else:
             assert item.length == len(data) and chunk == data
 
@@ -268,46 +265,3 @@ def test_a_node_refuses_a_digest_where_a_message_to_it_is_due():
     with pytest.raises(Rejected, match="envelope: a digest where a message"):
         guidance.receive("sensor", head, [bytes(wire.DIGEST_BYTES)], _read)
     assert guidance.progress["sensor"] == 0
-
-
-def test_a_due_bulk_waits_for_its_digests_and_after_bulk_ns_more_goes_without_them():
-    data = lossy_config(2.0).model_dump(by_alias=True)
-    data["recording"]["mode"] = "none"
-    config = ScenarioConfig.model_validate(data)
-    graph = resolve_graph(config)
-    sched = PeerSchedule(graph, "sensor", max_batch=1)
-    outbox = Outbox(sched, graph.nodes["sensor"].spec.outputs, config.recording)
-    sched.receive("plant", wire.BatchHeader(sched.end_ns + 1, 0, [], []), [], _read)
-    bulks = []
-    for seq in range(61):
-        due = []
-        if seq in (17, 55):  # idle for 12 (10) digests, not all the bulk's
-            due = [d for _ in range(12 if seq == 17 else 10) for d in outbox.digest_step()]
-        if seq == 20:  # idle until every digest is in: the due bulk goes
-            while outbox.digesting:
-                due += outbox.digest_step()
-        (t, _), = sched.runnable()
-        item = wire.Item("frame", t, seq, 3, 0)
-        due += outbox.add([item], [bytes([seq]) * 3], [])
-        bulks += [(progress, [(i.seq, c) for i, c in zip(emits, chunks, strict=True)])
-                  for stream, progress, (chunks, emits, _) in due if stream == "bulk"]
-    # due at 500 ms (frame 15), whole at frame 20 (progress 666.7 ms, frame 20's step);
-    # the next due at 1166.7 ms, not whole by 1666.7 ms: the 10 steps with their digests
-    # in at frame 55 go then (progress 1 s, frame 30's step); the rest at the end
-    assert [(p, [seq for seq, _ in b]) for p, b in bulks] == [
-        (666_666_667, list(range(20))), (1_000_000_000, list(range(20, 30))),
-        (sched.progress_ns, list(range(30, 61)))]
-    assert all(c == hashlib.sha256(bytes([seq]) * 3).digest() for _, b in bulks for seq, c in b)
-    assert sched.finished and not outbox.digesting
-
-
-def test_a_digest_is_taken_a_piece_at_a_time():
-    data = bytes(range(256)) * 1000
-    digests = Digests()
-    digest = digests.submit(data)
-    steps = 1
-    while not digests.step():
-        assert digest.value is None and digests
-        steps += 1
-    assert steps == -(-len(data) // CHUNK) and not digests
-    assert digest.value == hashlib.sha256(data).digest()

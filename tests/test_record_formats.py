@@ -11,6 +11,7 @@ from collections import Counter
 import cv2
 import numpy as np
 import pytest
+import xxhash
 import zstandard
 from hypothesis import given
 from hypothesis import strategies as st
@@ -22,7 +23,7 @@ from test_record import TIMING, config, feed, loss_hold, monitor_sample, stream
 from channel.records import FATES, FateRecord
 from cpsnav import messages as m
 from cpsnav.record import Recorder, mcap_out, mcap_writer
-from cpsnav.record.hashing import BIG_PAYLOAD, ContentHash, fate_text
+from cpsnav.record.hashing import ContentHash, fate_text
 
 FLAT = [
     m.Pose(0.1, 1.0, -2.0, 0.3),
@@ -87,14 +88,14 @@ def test_scaled_depth_is_opencv_nearest_neighbour(shape):
 
 
 def test_content_hash_by_its_definition_also_when_read_midway():
-    big = [bytes([k]) * (BIG_PAYLOAD + k) for k in range(3)]  # digested on the worker
+    big = [bytes([k]) * ((1 << 16) + k) for k in range(3)]
     emits = [(20, "sensor", "frame", 1, big[1]), (10, "sensor", "frame", 0, big[0]),
              (10, "plant", "pose", 0, b"\x01small"), (30, "sensor", "frame", 2, big[2])]
     fates = [FateRecord("b->c", 1, 0.5, "dropped", "bad"),
              FateRecord("a->b", 3, 0.25, "delivered", "good", 0.3)]
 
     def expected(n_emits: int, n_fates: int) -> str:
-        lines = [f"emit\t{t}\t{node}\t{port}\t{seq}\t{hashlib.sha256(p).hexdigest()}\n"
+        lines = [f"emit\t{t}\t{node}\t{port}\t{seq}\t{xxhash.xxh3_128_hexdigest(p)}\n"
                  for t, node, port, seq, p in sorted(emits[:n_emits])]
         lines += [f"fate\t{_reference_text(r)}\n"
                   for r in sorted(fates[:n_fates], key=lambda r: (r.link, r.seq))]
@@ -105,11 +106,10 @@ def test_content_hash_by_its_definition_also_when_read_midway():
         h.add_emit(*head, (payload,))
     assert h.add_fate(fates[0]) == _reference_text(fates[0])
     assert h.hexdigest() == expected(3, 1)
-    *head, payload = emits[3]  # a new worker after the read, the payload in two parts
+    *head, payload = emits[3]  # after the read, the payload in two parts
     h.add_emit(*head, (payload[:5], np.frombuffer(payload[5:], np.uint8)))
     h.add_fate(fates[1])
     assert h.hexdigest() == expected(4, 2)
-    h.close()
 
 
 def _first_record(data: bytes):

@@ -1,7 +1,6 @@
 """The recorder process: batches across a pipe, the same recording as in-process, an input
 that ends early, a malformed message, lockstep batches from the bus."""
 
-import hashlib
 import io
 import json
 import os
@@ -9,6 +8,7 @@ import threading
 import time
 
 import numpy as np
+import xxhash
 from test_record import TIMING, config, feed, stream
 
 from channel.records import FateRecord
@@ -173,7 +173,7 @@ def test_a_frame_the_recording_does_not_keep_may_come_as_its_digest(tmp_path):
                      else wire.Item("frame", times[k], k, wire.DIGEST_BYTES, 0, digest=True)
                      for k in seqs]
             payload = b"".join(frames[k] if k not in digests else
-                               hashlib.sha256(frames[k]).digest() for k in seqs)
+                               xxhash.xxh3_128_digest(frames[k]) for k in seqs)
             pub.put(payload, attachment=wire.BatchHeader(times[seqs.stop], 0, items,
                                                          []).pack())
 

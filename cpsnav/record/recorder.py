@@ -155,10 +155,10 @@ class Recorder:
                 self._maybe_flush()
 
     def on_digest(self, node: str, port: str, t_ns: int, seq: int, digest: str) -> None:
-        """An emit known only by the sha256 hex `digest` of its payload: a depth frame that
-        run.mcap does not keep (RecordingConfig.keeps_frame), which the content hash takes as
-        it is and the summary only by its time (ours: the Zenoh bulks carry such a frame so,
-        cpsnav.runtime.outbox)."""
+        """An emit known only by the hex `digest` of its payload (cpsnav.payload_digest): a
+        depth frame that run.mcap does not keep (RecordingConfig.keeps_frame), which the
+        content hash takes as it is and the summary only by its time (ours: the Zenoh bulks
+        carry such a frame so, cpsnav.runtime.outbox)."""
         with self._lock:
             self._check_open()
             self._hash.add_digest(t_ns, node, port, seq, digest)
@@ -221,7 +221,6 @@ class Recorder:
             finally:
                 if self._out is not None:
                     self._out.close()  # a readable file whatever happens
-                self._hash.close()
                 self._closed = True
         write_json_atomic(self.summary_path, summary)
         return summary

@@ -16,8 +16,7 @@ subscriber to the batches of each upstream node, its publishers, then the liveli
   progress allows (cpsnav.runtime.peer) with the node's generator named_rng(seed, name),
   decides its out-edges' fates, and publishes its batches and bulks (cpsnav.runtime.wire)
   when cpsnav.runtime.outbox says they are due; then it waits for the next upstream batch
-  (a node no other node waits on reads the bulks), taking the pieces of its bulks' frame
-  digests while it waits (cpsnav.runtime.outbox). A `stop` carrying a stop time T (an
+  (a node no other node waits on reads the bulks). A `stop` carrying a stop time T (an
   interrupt) makes T the run's end: it runs its steps up to T, publishes its last batch
   and bulk (also when it was already past T) and goes on as at the end. When it has run its last
   step it publishes a report (the one-way latency of every batch it received, its compute
@@ -189,10 +188,6 @@ class Agent:
             steps = sched.runnable() if started else []
             if steps:
                 busy += self._run_batch(sched, steps, outbox)
-                continue
-            if outbox.digesting and self.inbox.empty():  # idle: take a piece of a digest
-                for stream, progress, taken in outbox.digest_step():
-                    self._send(stream, progress, taken)
                 continue
             item = self._next(_POLL_S)
             if item is None:

@@ -12,22 +12,18 @@ than the Python around it), so a node publishes only what someone can use now:
 What is published, merged or not, is the same emits and fates in the same order, so the
 receivers' inboxes and the recording never depend on it; only when samples go out does.
 A depth frame that the recorder does not write (RecordingConfig.keeps_frame) and no node
-reads from the bulks goes in the bulk as the sha256 digest of its bytes (ours; wire.Item
-`digest`; cpsnav.runtime.digests): the content hash needs no more
-of it, and the frame is then neither copied into the bulk nor out of it, nor does it fill
-bulks (issue 15: the recorder process's CPU). The batches always carry the frames. The
-digests are taken while the node waits for its upstream nodes (`digest_step`), so a bulk
-that is due goes out once its digests are in; one that has waited BULK_NS more goes out with
-the steps before the first one whose digest is still to come (its progress that step's
-time); the last bulk takes every digest left.
+reads from the bulks goes in the bulk as the digest of its bytes (ours; wire.Item `digest`;
+cpsnav.payload_digest, ~10 us a frame): the content hash needs no more of it, and the frame
+is then neither copied into the bulk nor out of it, nor does it fill bulks (issue 15: the
+recorder process's CPU). The batches always carry the frames.
 """
 
 from collections.abc import Mapping
 
 from cpsnav.config import RecordingConfig
 from cpsnav.messages import DepthFrame
+from cpsnav.payload_digest import payload_digest
 from cpsnav.runtime import wire
-from cpsnav.runtime.digests import Digest, Digests
 from cpsnav.runtime.peer import PeerSchedule
 
 BULK_NS = 500_000_000  # sim time between two bulks of a node (and its last one at the end)
@@ -67,22 +63,6 @@ class Pending:
         self.since = progress_ns
         return taken
 
-    def peek(self) -> Taken:
-        """What `take` would give now, left in place."""
-        return self._chunks, self._items, self._fates
-
-    def take_before(self, t_ns: int) -> Taken:
-        """What `take` gives of the steps before t_ns (a step time in the runs held); keeps
-        the rest, its fates re-pointed."""
-        k = next((n for n, i in enumerate(self._items) if i.t_ns >= t_ns), len(self._items))
-        f = next((n for n, x in enumerate(self._fates) if x.emit >= k), len(self._fates))
-        taken = self._chunks[:k], self._items[:k], self._fates[:f]
-        self._chunks, self._items = self._chunks[k:], self._items[k:]
-        self._fates = [x._replace(emit=x.emit - k) for x in self._fates[f:]]
-        self.bytes = sum(i.length for i in self._items)
-        self.since = t_ns
-        return taken
-
 
 class Outbox:
     """The batch and bulk streams of the node `sched` schedules; with its `outputs` (port ->
@@ -98,7 +78,6 @@ class Outbox:
             port for port, cls in (outputs or {}).items()
             if cls is DepthFrame and port not in sched.bulk_read_ports)
         self._keeps_frame = None if recording is None else recording.keeps_frame
-        self._digests = Digests()
 
     def add(self, items: list[wire.Item], chunks: list[bytes],
             fates: list[wire.FateItem]) -> list[Due]:
@@ -113,27 +92,9 @@ class Outbox:
         if self._frames:
             items, chunks = self._stand_ins(items, chunks)
         self.bulk.add(items, chunks, fates)
-        if done:
-            out.append(self._last_bulk(progress))
-        elif self._bulk_due(progress):
-            out += self._ready_bulk(progress, whole=progress - self.bulk.since < 2 * BULK_NS)
+        if done or progress - self.bulk.since >= BULK_NS or self.bulk.bytes >= BULK_BYTES:
+            out.append(("bulk", progress, self.bulk.take(progress)))
         return out
-
-    @property
-    def digesting(self) -> bool:
-        """True while a frame's digest is still to come."""
-        return bool(self._digests)
-
-    def digest_step(self) -> list[Due]:
-        """Take a piece of the next digest to come (cpsnav.runtime.digests.CHUNK bytes);
-        the bulk, if that lets a due one go out."""
-        progress = self.sched.progress_ns
-        if self._digests.step() and self._bulk_due(progress):
-            return self._ready_bulk(progress, whole=True)
-        return []
-
-    def _bulk_due(self, progress: int) -> bool:
-        return progress - self.bulk.since >= BULK_NS or self.bulk.bytes >= BULK_BYTES
 
     def rest(self) -> list[Due]:
         """At the end (a stop time already passed, so no step ran to say it): what neither
@@ -141,12 +102,13 @@ class Outbox:
         progress = self.sched.progress_ns
         out = [] if self.batch is None or self.batch.since == progress else [
             ("batch", progress, self.batch.take(progress))]
-        return out + ([] if self.bulk.since == progress else [self._last_bulk(progress)])
+        return out + ([] if self.bulk.since == progress else [
+            ("bulk", progress, self.bulk.take(progress))])
 
     def _stand_ins(self, items: list[wire.Item], chunks: list[bytes]
-                   ) -> tuple[list[wire.Item], list[bytes | Digest]]:
+                   ) -> tuple[list[wire.Item], list[bytes]]:
         """The bulk's share of a run of steps: each frame the recorder does not write as
-        the digest of its bytes, to come."""
+        the digest of its bytes."""
         frames, keeps = self._frames, self._keeps_frame
         if not any(i.port in frames and not keeps(i.seq) for i in items):
             return items, chunks
@@ -154,31 +116,7 @@ class Outbox:
         for item, chunk in zip(items, chunks, strict=True):
             if item.port in frames and not keeps(item.seq):
                 item = item._replace(length=wire.DIGEST_BYTES, digest=True)
-                chunk = self._digests.submit(chunk)
+                chunk = payload_digest((chunk,))
             out_items.append(item)
             out_chunks.append(chunk)
         return out_items, out_chunks
-
-    def _ready_bulk(self, progress: int, whole: bool) -> list[Due]:
-        """The due bulk if its digests are in; else, unless `whole`, without the steps from
-        the first one whose digest is still to come on (none if that is its first)."""
-        chunks, items, _ = self.bulk.peek()
-        waiting = next((i.t_ns for i, c in zip(items, chunks, strict=True)
-                        if i.digest and c.value is None), None)
-        if waiting is None:
-            return [("bulk", progress, _resolved(self.bulk.take(progress)))]
-        if whole or waiting == items[0].t_ns:  # not one step ready
-            return []
-        return [("bulk", waiting, _resolved(self.bulk.take_before(waiting)))]
-
-    def _last_bulk(self, progress: int) -> Due:
-        self._digests.finish()  # every digest taken
-        return "bulk", progress, _resolved(self.bulk.take(progress))
-
-
-def _resolved(taken: Taken) -> Taken:
-    """`taken` with the digests in place of their Digests."""
-    chunks, items, fates = taken
-    if any(i.digest for i in items):
-        chunks = [c.value if isinstance(c, Digest) else c for c in chunks]
-    return chunks, items, fates

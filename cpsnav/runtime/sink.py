@@ -4,12 +4,12 @@ Both buses call the same `Sink` (cpsnav.record.Recorder is the real one). `ListS
 everything in memory for tests and gives a canonical, order-free view of its content.
 """
 
-import hashlib
 from dataclasses import dataclass, field
 from typing import Protocol
 
 from channel.records import FateRecord
 from cpsnav.messages import Message, encode
+from cpsnav.payload_digest import payload_digest
 
 
 class Sink(Protocol):
@@ -49,10 +49,10 @@ class ListSink:
         self.fates.append((edge, record))
 
     def content(self) -> tuple[list[tuple], list[tuple]]:
-        """Emits as sorted (t_ns, node, port, seq, sha256 of the encoded message) and fates
+        """Emits as sorted (t_ns, node, port, seq, digest of the encoded message) and fates
         sorted by (edge, seq): equal for runs with equal content, whatever the call order."""
         emits = sorted(
-            (e.t_ns, e.node, e.port, e.seq, hashlib.sha256(encode(e.msg)).hexdigest())
+            (e.t_ns, e.node, e.port, e.seq, payload_digest((encode(e.msg),)).hex())
             for e in self.emits
         )
         fates = sorted(((edge, r.seq, r) for edge, r in self.fates), key=lambda f: f[:2])

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from cpsnav.errors import ConfigError, MessageError
+from cpsnav.payload_digest import DIGEST_BYTES
 
 BATCH, EMIT, STOP, START, REPORT = range(1, 6)
 
@@ -43,9 +44,9 @@ class Item(NamedTuple):
     """One emit in a batch: port, the time of the step that emitted it, its seq (per (node,
     port)), its byte length in the batch payload and the CRC-32 of the message's bytes (the
     receiver's check against corruption, cpsnav.runtime.inbound). `digest`: the payload holds
-    the message's sha256 digest (DIGEST_BYTES) instead of the message, which is all the
-    content hash needs of it (ours: a bulk's depth frame the recorder does not write,
-    cpsnav.runtime.outbox); its crc is still the message's. (Named tuples: thousands per run
+    the message's digest (DIGEST_BYTES, cpsnav.payload_digest) instead of the message, which
+    is all the content hash needs of it (ours: a bulk's depth frame the recorder does not
+    write, cpsnav.runtime.outbox); its crc is still the message's. (Named tuples: thousands per run
     are built and re-pointed, several times cheaper than frozen dataclasses.)"""
 
     port: str
@@ -56,7 +57,6 @@ class Item(NamedTuple):
     digest: bool = False
 
 
-DIGEST_BYTES = 32  # a sha256 digest
 _ITEM = struct.Struct("<BBqqII")  # port: its position in the batch's port table; digest flag
 
 
