@@ -94,10 +94,25 @@ def _semaphores() -> set[str]:
     return {p.name for p in SHM.glob("sem.mp-*")}
 
 
-def _cut_by_signal(tmp_path, sig: int, at_runs: int) -> tuple[Path, Path, Path, int, int]:
+def _session_processes(sid: int) -> list[int]:
+    """The live processes of session `sid` (the sweep command's and its pool's)."""
+    pids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:  # gone meanwhile
+            continue
+        if int(fields[3]) == sid and fields[0] != "Z":
+            pids.append(int(stat.parent.name))
+    return pids
+
+
+def _cut_by_signal(tmp_path, sig: int, at_runs: int, group: bool = True
+                   ) -> tuple[Path, Path, Path, int, int, list[int]]:
     """The 4 s sweep run whole (2 workers), then from the CLI with `sig` sent to its process
-    group once `at_runs` runs have finished: (sweep file, whole folder, cut folder, runs
-    finished at the signal, the command's exit status)."""
+    group (or, not `group`, to the command's process alone) once `at_runs` runs have
+    finished: (sweep file, whole folder, cut folder, runs finished at the signal, the
+    command's exit status, the processes of its session left at its exit)."""
     sweep = write(tmp_path, dict(GRID, set=["run.duration_s=4.0"]))  # the signal lands mid-sweep
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     run_sweep(sweep, whole, workers=2, progress=False)
@@ -112,8 +127,9 @@ def _cut_by_signal(tmp_path, sig: int, at_runs: int) -> tuple[Path, Path, Path, 
         while (at_signal := len(list(cut.glob("runs/*/outcome.json")))) < at_runs:
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.05)
-        os.killpg(proc.pid, sig)
+        (os.killpg if group else os.kill)(proc.pid, sig)
         status = proc.wait(60)
+        left = _session_processes(proc.pid)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
@@ -121,11 +137,11 @@ def _cut_by_signal(tmp_path, sig: int, at_runs: int) -> tuple[Path, Path, Path, 
         if sig == signal.SIGKILL:  # it took the pool's resource tracker: its semaphores stay
             for name in _semaphores() - semaphores:
                 (SHM / name).unlink(missing_ok=True)
-    return sweep, whole, cut, at_signal, status
+    return sweep, whole, cut, at_signal, status, left
 
 
 def test_killed_with_sigkill_and_resumed_equals_the_uninterrupted_sweep(tmp_path):
-    sweep, whole, cut, _, _ = _cut_by_signal(tmp_path, signal.SIGKILL, 3)
+    sweep, whole, cut, _, _, _ = _cut_by_signal(tmp_path, signal.SIGKILL, 3)
     finished = len(list(cut.glob("runs/*/outcome.json")))
     assert 3 <= finished < 12
     time.sleep(1.0)  # the runs' child processes see their worker gone and end
@@ -138,13 +154,29 @@ def test_ctrl_c_runs_no_further_run_and_a_resume_completes_the_table(tmp_path):
     """SIGINT to the sweep's process group (a terminal's Ctrl-C): exit 130 with every
     finished run kept; the runs no worker had taken are not run; the same command then
     runs only the rest, and the table is the uninterrupted one."""
-    sweep, whole, cut, at_signal, status = _cut_by_signal(tmp_path, signal.SIGINT, 1)
+    sweep, whole, cut, at_signal, status, _ = _cut_by_signal(tmp_path, signal.SIGINT, 1)
     assert status == 130
     finished = len(list(cut.glob("runs/*/outcome.json")))
     # at most the 2 runs in progress and the 3 a local pool had queued (workers + 1,
     # concurrent.futures) finish after the signal; without the cancel every run but the
     # 2 interrupted ones would
     assert at_signal <= finished <= at_signal + 5 < 10
+    resumed = run_sweep(sweep, cut, workers=2, progress=False)
+    assert resumed.ran == 12 - finished and not resumed.failed
+    assert (cut / "results.csv").read_bytes() == (whole / "results.csv").read_bytes()
+
+
+def test_sigterm_to_the_sweep_alone_ends_it_as_ctrl_c_does(tmp_path):
+    """SIGTERM to the sweep's own process only (`kill PID`, a container's stop): exit 130
+    once the runs in progress end (no run no worker had taken starts), the pool gone with
+    it, results.csv written (rows of the whole table), and a resume completes the table."""
+    sweep, whole, cut, at_signal, status, left = _cut_by_signal(tmp_path, signal.SIGTERM, 1,
+                                                                group=False)
+    assert status == 130 and left == []
+    finished = len(list(cut.glob("runs/*/outcome.json")))
+    assert at_signal <= finished <= at_signal + 5 < 10
+    rows, whole_rows = ((d / "results.csv").read_text().splitlines() for d in (cut, whole))
+    assert rows[0] == whole_rows[0] and len(rows) <= 1 + finished and set(rows) <= set(whole_rows)
     resumed = run_sweep(sweep, cut, workers=2, progress=False)
     assert resumed.ran == 12 - finished and not resumed.failed
     assert (cut / "results.csv").read_bytes() == (whole / "results.csv").read_bytes()
