@@ -95,4 +95,4 @@ def test_an_in_process_run_keeps_its_resolved_config(tmp_path):
     assert stored["controller"]["k1"] == 4.5 and stored["run"]["transport"] == "inproc"
     assert summary.out_dir == tmp_path
     assert set(summary["versions"]) == {"python", "cpsnav", "numpy", "pymunk",
-                                        "opencv-python-headless"}
+                                        "opencv-python-headless", "xxhash"}

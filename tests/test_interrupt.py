@@ -53,6 +53,11 @@ def _wait_running(proc: subprocess.Popen) -> None:
     raise AssertionError(f"the run ended before it started (exit {proc.wait()})")
 
 
+# an interrupted run ends within this of the signal, not at its end (1-2 s on the idle
+# machine; more than 2 s with the cores loaded by other work)
+EXIT_S = 5.0
+
+
 def _interrupt(proc: subprocess.Popen, sig: signal.Signals, after_s: float,
                once_running: bool = False) -> float:
     """Send `sig` after `after_s` (counted from the run's start if `once_running`); the
@@ -75,7 +80,7 @@ def _interrupt(proc: subprocess.Popen, sig: signal.Signals, after_s: float,
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_interrupt_stops_in_sim_time(tmp_path: Path, sig: signal.Signals) -> None:
     took = _interrupt(_run(tmp_path / "cut", 120), sig, 1.0, once_running=True)
-    assert took < 2.0, f"exit took {took:.2f} s"
+    assert took < EXIT_S, f"exit took {took:.2f} s"
     summary = json.loads((tmp_path / "cut" / "summary.json").read_text())
     assert summary["status"] == "aborted"
     assert sig.name in summary["error"]
@@ -101,7 +106,7 @@ def test_interrupt_stops_in_sim_time(tmp_path: Path, sig: signal.Signals) -> Non
 def test_an_interrupt_in_realtime_stops_every_agent_at_one_step(tmp_path: Path) -> None:
     took = _interrupt(_run(tmp_path / "rt", 60, "--mode", "realtime"), signal.SIGINT, 1.0,
                       once_running=True)
-    assert took < 2.0, f"exit took {took:.2f} s"
+    assert took < EXIT_S, f"exit took {took:.2f} s"
     summary = json.loads((tmp_path / "rt" / "summary.json").read_text())
     assert summary["status"] == "aborted" and "SIGINT" in summary["error"]
     stop_ns = round(summary["stop_time_s"] * 1e9)

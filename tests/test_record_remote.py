@@ -181,7 +181,7 @@ def test_a_frame_the_recording_does_not_keep_may_come_as_its_digest(tmp_path):
         put(range(6, 8), {6, 7})  # frame 6 is kept: the whole bulk is refused
         put(range(6, 8), {7})
         deadline = time.monotonic() + 10  # the bus delivers when it does
-        while remote.status()["sim_time_s"] != times[7] / 1e9 and time.monotonic() < deadline:
+        while remote.status().get("sim_time_s") != times[7] / 1e9 and time.monotonic() < deadline:
             remote.flush()
         summary = remote.finish("completed", None, TIMING)
     assert summary["content_hash"] == expected["content_hash"]
