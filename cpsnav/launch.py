@@ -50,17 +50,13 @@ from typing import Any
 from cpsnav import rundir
 from cpsnav.atomic import write_bytes_atomic
 from cpsnav.config import ScenarioConfig, digest
-from cpsnav.deploy.tls import LAUNCHER, check_secure, tls_settings
 from cpsnav.errors import ConfigError, Interrupted
 from cpsnav.graph import Graph
 from cpsnav.hosts import Hosts
 from cpsnav.nodes import node_factory
 from cpsnav.record import Recorder, live
-from cpsnav.record.recorder_process import RecorderProcess
 from cpsnav.runtime import signals, wire
-from cpsnav.runtime.shm import SegmentLog
 from cpsnav.runtime.stats import cpu_s, process_usage
-from cpsnav.zenoh_session import check_credentials
 
 STATUS_EVERY_S = 0.25
 LOG_EVERY_S = 2.0  # s, between plain status lines when stderr is not a terminal
@@ -171,8 +167,6 @@ def run(config: ScenarioConfig, out_dir: Path | None, status: bool = True,
 def _routed(config: ScenarioConfig, hosts, run_id: str):
     """The Routed run of a scenario with a deployment over Zenoh (None: a run on this
     host); ConfigError if it cannot be joined as `hosts` (a cpsnav.Hosts) says."""
-    from cpsnav.runtime.zenoh_run import Routed
-
     wire.run_prefix(run_id)  # a valid id
     hosts = hosts or Hosts()
     deployment = config.deployment
@@ -181,6 +175,11 @@ def _routed(config: ScenarioConfig, hosts, run_id: str):
             raise ConfigError(f"--connect {hosts.connect}: only a zenoh run with a deployment "
                               f"section (which node runs on which host) uses a router")
         return None
+    # imported here, as the other Zenoh-only modules: an in-process run loads none of them
+    from cpsnav.deploy.tls import LAUNCHER, check_secure, tls_settings
+    from cpsnav.runtime.zenoh_run import Routed
+    from cpsnav.zenoh_session import check_credentials
+
     router = hosts.connect or deployment.router
     if router is None:
         raise ConfigError("deployment.router is not set: give --connect tcp/HOST:PORT")
@@ -210,6 +209,8 @@ def _record(config: ScenarioConfig, graph: Graph, factory, out_dir: Path, run_id
     if config.run.transport == "inproc":
         recorder = Recorder(out_dir, config, meta, live_port)
     else:
+        from cpsnav.record.recorder_process import RecorderProcess
+
         live_args = [] if live_port is None else ["--live-port", str(live_port)]
         recorder = RecorderProcess([*RECORDER_COMMAND, *live_args], out_dir, config_path, meta)
     if live_port is not None:
@@ -225,6 +226,7 @@ def _record(config: ScenarioConfig, graph: Graph, factory, out_dir: Path, run_id
         if config.run.transport == "inproc":
             outcome = _run_inproc(graph, factory, config.run.mode, recorder, line, timing)
         else:
+            from cpsnav.runtime.shm import SegmentLog
             from cpsnav.runtime.zenoh_run import run_zenoh
 
             segments = SegmentLog()
