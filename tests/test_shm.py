@@ -25,7 +25,7 @@ def logs(monkeypatch):
             super().__init__()
             made.append(self)
 
-    monkeypatch.setattr(launch, "SegmentLog", Log)
+    monkeypatch.setattr(shm, "SegmentLog", Log)  # the launcher imports it at each Zenoh run
     return made
 
 
