@@ -338,3 +338,16 @@ def test_overrides_never_edit_the_values_given():
     config = load_config(FIG20, [(key, loss), (f"{key}[0].length_s", 2.0)])
     assert config.graph.edges[CMD].channel.loss[0].length_s == 2.0
     assert loss[0]["length_s"] == 0.0  # a later key edits a copy, not the caller's list
+
+
+def test_a_ctrl_c_while_the_commands_load_exits_130_without_a_traceback(monkeypatch, capsys):
+    """The parser imports every command module (the CLI's first ~0.3 s): a Ctrl-C there is
+    an interrupt like any other, not a KeyboardInterrupt traceback."""
+    import cpsnav.cli
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cpsnav.cli, "build_parser", interrupted)
+    assert main(["config", "schema"]) == 130
+    assert capsys.readouterr().err == "cpsnav: interrupted\n"

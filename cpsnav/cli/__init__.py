@@ -46,8 +46,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
     try:
+        args = build_parser().parse_args(argv)  # imports every command: a Ctrl-C may land here
         return int(args.handler(args) or 0)
     except ConfigError as e:
         print(f"cpsnav: config error:\n{e}", file=sys.stderr)
