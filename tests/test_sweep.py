@@ -2,6 +2,7 @@
 failing or hanging run recorded, retried and never dropped; a bad sweep file refused
 before anything runs."""
 
+import contextlib
 import csv
 import json
 import os
@@ -131,9 +132,11 @@ def _cut_by_signal(tmp_path, sig: int, at_runs: int, group: bool = True
         status = proc.wait(60)
         left = _session_processes(proc.pid)
     finally:
-        if proc.poll() is None:
+        # whatever is left of the sweep's group (its pool's workers outlive a parent that
+        # died without ending them), also when the test fails
+        with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(10)
+        proc.wait(10)
         if sig == signal.SIGKILL:  # it took the pool's resource tracker: its semaphores stay
             for name in _semaphores() - semaphores:
                 (SHM / name).unlink(missing_ok=True)
