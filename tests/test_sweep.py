@@ -95,17 +95,23 @@ def _semaphores() -> set[str]:
     return {p.name for p in SHM.glob("sem.mp-*")}
 
 
-def _session_processes(sid: int) -> list[int]:
-    """The live processes of session `sid` (the sweep command's and its pool's)."""
-    pids = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:  # gone meanwhile
-            continue
-        if int(fields[3]) == sid and fields[0] != "Z":
-            pids.append(int(stat.parent.name))
-    return pids
+def _session_processes(sid: int, grace_s: float = 5.0) -> list[int]:
+    """The live processes of session `sid` (the sweep command's and its pool's) once none is
+    left or `grace_s` has passed (multiprocessing's resource tracker ends a moment after
+    the command that started it)."""
+    deadline = time.monotonic() + grace_s
+    while True:
+        pids = []
+        for stat in Path("/proc").glob("[0-9]*/stat"):
+            try:
+                fields = stat.read_text().rsplit(")", 1)[1].split()
+            except OSError:  # gone meanwhile
+                continue
+            if int(fields[3]) == sid and fields[0] != "Z":
+                pids.append(int(stat.parent.name))
+        if not pids or time.monotonic() > deadline:
+            return pids
+        time.sleep(0.1)
 
 
 def _cut_by_signal(tmp_path, sig: int, at_runs: int, group: bool = True
