@@ -17,11 +17,11 @@ subscriber to the batches of each upstream node, its publishers, then the liveli
   decides its out-edges' fates, and publishes its batches and bulks (cpsnav.runtime.wire)
   when cpsnav.runtime.outbox says they are due; then it waits for the next upstream batch
   (a node no other node waits on reads the bulks). A `stop` carrying a stop time T (an
-  interrupt) makes T the run's end: it runs its steps up to T, publishes its last batch
-  and bulk (also when it was already past T) and goes on as at the end. When it has run its last
-  step it publishes a report (the one-way latency of every batch it received, its compute
-  time, the time inside the node's steps (perf_counter around each), its CPU seconds (over
-  its life, and since the start: cpu_run_s) and peak RSS).
+  interrupt) makes T the run's end: it runs its steps up to T, publishes its last batch and
+  bulk (also when it was already past T) and goes on as at the end. When it has run its
+  last step it publishes a report (the one-way latency of every batch it received, its
+  compute time, the time inside the node's steps (perf_counter around each), its CPU
+  seconds (over its life, and since the start: cpu_run_s) and peak RSS).
 - `--probe` (lockstep, for benchmarks/graph_speed.py): before each batch the agent also puts
   a raw 8-byte stamp on the same session (cpsnav.runtime.wire PROBE), and its report gives
   the one-way latency of its upstream nodes' probes beside that of their batches.

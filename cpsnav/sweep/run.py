@@ -94,33 +94,33 @@ def run_sweep(path: str | Path, out: str | Path, *, workers: int | None = None,
     bar = Progress(len(plan.runs), len(done), enabled=progress)
     timeout_s = timeout_s or default_timeout_s(plan)
     workers = workers or os.cpu_count() or 1
-    with signals.handled():  # SIGTERM, as SIGINT: no further run starts
-        try:
-            with open_executor(executor, workers, scheduler) as ex:
-                futures: dict[Future, str] = {}
-                for key, indices in todo.items():
-                    run = plan.runs[indices[0]]
-                    task = {"key": key, "config": str(store.prepare(run)),
-                            "out": str(store.run_dir(run)), "timeout_s": timeout_s, "keep": keep}
-                    futures[ex.submit(run_task, task)] = key
-                try:
-                    for future in as_completed(futures):
-                        outcome = _outcome_of(future, futures[future])
-                        for i in todo[futures[future]]:
-                            run = plan.runs[i]
-                            done[i] = store.row(run, outcome)
-                            store.append(done[i])
-                            _note_failure(result, run, outcome)
-                            result.ran += 1
-                            bar.update(len(done), len(result.failed))
-                except BaseException:  # Ctrl-C, SIGTERM: no run no worker has taken is started
-                    for future in futures:
-                        future.cancel()
-                    raise
-        finally:
-            store.finish(done)
-            bar.close()
-            result.wall_time_s = time.monotonic() - start
+    try:
+        # SIGTERM as SIGINT while the runs go: no further run starts
+        with signals.handled(), open_executor(executor, workers, scheduler) as ex:
+            futures: dict[Future, str] = {}
+            for key, indices in todo.items():
+                run = plan.runs[indices[0]]
+                task = {"key": key, "config": str(store.prepare(run)),
+                        "out": str(store.run_dir(run)), "timeout_s": timeout_s, "keep": keep}
+                futures[ex.submit(run_task, task)] = key
+            try:
+                for future in as_completed(futures):
+                    outcome = _outcome_of(future, futures[future])
+                    for i in todo[futures[future]]:
+                        run = plan.runs[i]
+                        done[i] = store.row(run, outcome)
+                        store.append(done[i])
+                        _note_failure(result, run, outcome)
+                        result.ran += 1
+                        bar.update(len(done), len(result.failed))
+            except BaseException:  # Ctrl-C, SIGTERM: no run no worker has taken is started
+                for future in futures:
+                    future.cancel()
+                raise
+    finally:
+        store.finish(done)
+        bar.close()
+        result.wall_time_s = time.monotonic() - start
     return result
 
 
