@@ -17,28 +17,30 @@ from channel.records import FateRecord
 from cpsnav.payload_digest import payload_digest
 
 _CANONICAL = json.JSONEncoder(sort_keys=True, separators=(",", ":"))
-_quoted = functools.lru_cache(maxsize=1024)(_CANONICAL.encode)  # few distinct strings
 
 
-def _plain(record: FateRecord) -> bool:
-    """Every field of `record` has its declared type and both times are finite."""
-    t_send, t_deliver = record.t_send, record.t_deliver
-    return (type(record.link) is str and type(record.seq) is int and type(t_send) is float
-            and type(record.fate) is str and type(record.state) is str
-            and math.isfinite(t_send)
-            and (t_deliver is None or type(t_deliver) is float and math.isfinite(t_deliver)))
+@functools.lru_cache(maxsize=1024)  # one entry per (link, fate, state): a run has few
+def _frame(link: str, fate: str, state: str) -> tuple[str, str]:
+    """The canonical text of a fate record around its seq: what comes before it, and what
+    comes between it and t_deliver."""
+    quote = _CANONICAL.encode
+    return (f'{{"fate":{quote(fate)},"link":{quote(link)},"seq":',
+            f',"state":{quote(state)},"t_deliver":')
 
 
 def fate_text(record: FateRecord) -> str:
-    """The canonical JSON of a fate record: sorted keys, compact separators. A plain record
-    (the usual case) is formatted directly, as the JSON encoder would write it (repr of
-    floats and ints, the encoder's quoted strings); any other goes through the encoder."""
-    if not _plain(record):
-        return _CANONICAL.encode(record.to_dict())
-    t_deliver = "null" if record.t_deliver is None else repr(record.t_deliver)
-    return (f'{{"fate":{_quoted(record.fate)},"link":{_quoted(record.link)},'
-            f'"seq":{record.seq!r},"state":{_quoted(record.state)},'
-            f'"t_deliver":{t_deliver},"t_send":{record.t_send!r}}}')
+    """The canonical JSON of a fate record: sorted keys, compact separators. A record whose
+    every field has its declared type and whose times are finite (the usual case) is
+    formatted directly, as the JSON encoder would write it (repr of floats and ints, the
+    encoder's quoted strings); any other goes through the encoder."""
+    link, seq, t_send, fate, state, t_deliver = record
+    if (type(link) is str and type(seq) is int and type(t_send) is float
+            and type(fate) is str and type(state) is str and math.isfinite(t_send)
+            and (t_deliver is None or type(t_deliver) is float and math.isfinite(t_deliver))):
+        head, middle = _frame(link, fate, state)
+        deliver = "null" if t_deliver is None else repr(t_deliver)
+        return f'{head}{seq!r}{middle}{deliver},"t_send":{t_send!r}}}'
+    return _CANONICAL.encode(record.to_dict())
 
 
 class ContentHash:

@@ -168,16 +168,21 @@ class Recorder:
                 self._maybe_flush()
 
     def on_fate(self, edge: str, record: FateRecord) -> None:
+        self.on_fates(((edge, record),))
+
+    def on_fates(self, routed) -> None:
+        """Several edge decisions, (edge, record) in order (one lock for them all)."""
         with self._lock:
             self._check_open()
-            text = self._hash.add_fate(record)
-            self._summary.add_fate(record)
-            if self._out is not None and edge not in self._ideal:
-                channel = self._out.channel(FATES_TOPIC, mcap_out.FATE_SCHEMA)
-                self._out.write_fate(channel, round(record.t_send * 1e9), record, text,
-                                     self._fates)
-                self._fates += 1
-                self._maybe_flush()
+            for edge, record in routed:
+                text = self._hash.add_fate(record)
+                self._summary.add_fate(record)
+                if self._out is not None and edge not in self._ideal:
+                    channel = self._out.channel(FATES_TOPIC, mcap_out.FATE_SCHEMA)
+                    self._out.write_fate(channel, round(record.t_send * 1e9), record, text,
+                                         self._fates)
+                    self._fates += 1
+                    self._maybe_flush()
 
     # --- live and final --------------------------------------------------------------------
 

@@ -147,6 +147,10 @@ class RecorderProcess:
     def on_fate(self, edge: str, record: FateRecord) -> None:
         self._queue.put(("fate", edge, record))
 
+    def on_fates(self, routed) -> None:
+        for edge, record in routed:
+            self._queue.put(("fate", edge, record))
+
     def attach_bus(self, connect: str, prefix: str, auth: Path | None = None,
                    router: bool = False, insecure: bool = False,
                    certs: Path | None = None) -> None:

@@ -92,20 +92,18 @@ class SummaryBuilder:
         """An emit at t_ns of a message the summary does not read (a depth frame)."""
         self.t_max_ns = max(self.t_max_ns, t_ns)
 
+    def __post_init__(self) -> None:
+        self._kept = {Truth: self.truth, Reference: self.reference, Collision: self.collisions,
+                      MonitorSample: self.samples, LossHold: self.holds}  # by message type
+
     def add_emit(self, t_ns: int, msg: Message) -> None:
-        self.t_max_ns = max(self.t_max_ns, t_ns)
-        if isinstance(msg, Truth):
-            self.truth.append(msg)
-        elif isinstance(msg, Reference):
-            self.reference.append(msg)
-        elif isinstance(msg, Collision):
-            self.collisions.append(msg)
-        elif isinstance(msg, MonitorSample):
-            self.samples.append(msg)
-            if msg.loss:
+        if t_ns > self.t_max_ns:
+            self.t_max_ns = t_ns
+        kept = self._kept.get(type(msg))
+        if kept is not None:
+            kept.append(msg)
+            if type(msg) is MonitorSample and msg.loss:
                 self._tally_live(msg)
-        elif isinstance(msg, LossHold):
-            self.holds.append(msg)
 
     def _tally_live(self, msg: MonitorSample) -> None:
         self.loss_holds.add(msg.hold_start_s)

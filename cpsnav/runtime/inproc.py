@@ -112,8 +112,7 @@ class _Run:
         self.where = f"routing the emits of {g.node}"
         routed = self.sched.complete(g.node, emitted)
         begin = perf_counter()
-        for edge, record in routed:
-            sink.on_fate(edge, record)
+        sink.on_fates(routed)
         self.sink_s += perf_counter() - begin
         self.progress()
 
@@ -161,8 +160,8 @@ def run_inproc(
     """Run `graph` in this process until its end, each node built by `factory(name)`.
 
     Every emit goes to `sink.on_emit` (payload None) and every edge decision to
-    `sink.on_fate`. `on_progress(sim_time_s)` is called about every 0.5 s of sim time and
-    at the end. wall_time_s counts from the first step (node construction excluded).
+    `sink.on_fates` (a grant's together). `on_progress(sim_time_s)` is called about every
+    0.5 s of sim time and at the end. wall_time_s counts from the first step (node construction excluded).
     realtime=True paces the same lockstep schedule to the wall clock (steps at
     t start no earlier than start + t): the results are identical to lockstep, only the
     pacing is real. Ctrl-C gives status "aborted" with what ran so far delivered to the

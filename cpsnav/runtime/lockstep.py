@@ -60,8 +60,12 @@ class StepInboxes:
         if k < first_open:
             raise RuntimeError(f"lockstep invariant broken: {edge} seq {seq} is due at step "
                                f"{k}, which already ran")
-        delivery = Delivery(port, t_send_ns, seq, msg)
-        self._waiting.setdefault(k, []).append((t_deliver_ns, t_send_ns, edge, seq, delivery))
+        entry = (t_deliver_ns, t_send_ns, edge, seq, Delivery(port, t_send_ns, seq, msg))
+        waiting = self._waiting.get(k)
+        if waiting is None:
+            self._waiting[k] = [entry]
+        else:
+            waiting.append(entry)
 
     def take(self, k: int) -> list[Delivery]:
         """Step k's inbox, sorted by (t_deliver, t_send, edge, seq)."""

@@ -4,6 +4,7 @@ Both buses call the same `Sink` (cpsnav.record.Recorder is the real one). `ListS
 everything in memory for tests and gives a canonical, order-free view of its content.
 """
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -21,6 +22,9 @@ class Sink(Protocol):
 
     def on_fate(self, edge: str, record: FateRecord) -> None:
         """One edge decision."""
+
+    def on_fates(self, routed: Iterable[tuple[str, FateRecord]]) -> None:
+        """Several edge decisions, (edge, record) in order: the same as on_fate on each."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -47,6 +51,9 @@ class ListSink:
 
     def on_fate(self, edge: str, record: FateRecord) -> None:
         self.fates.append((edge, record))
+
+    def on_fates(self, routed: Iterable[tuple[str, FateRecord]]) -> None:
+        self.fates.extend(routed)
 
     def content(self) -> tuple[list[tuple], list[tuple]]:
         """Emits as sorted (t_ns, node, port, seq, digest of the encoded message) and fates
