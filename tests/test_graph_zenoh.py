@@ -23,7 +23,7 @@ from cpsnav.config import ScenarioConfig
 from cpsnav.errors import MessageError, RecorderFailure
 from cpsnav.launch import run
 from cpsnav.rundir import PARTIAL
-from cpsnav.runtime import wire
+from cpsnav.runtime import shm, wire
 
 OUTAGE = (1.0, 2.0)  # s, commands sent in [1, 2) are lost
 CONTROLLER_HZ = 10.0
@@ -235,8 +235,11 @@ def _kill_mid_run(tmp_path: Path, victim: str, run_it):
                      30)
     wait_for(lambda: (partial / "run.mcap").exists(), 30)
     time.sleep(1.0)
+    killed = shm.SegmentLog()
+    killed.record([pids[victim]])  # a process killed so removes none of its segments
     os.kill(pids[victim], signal.SIGKILL)
     worker.join(60)
+    killed.remove()
     assert not worker.is_alive()
     assert not _run_pids(partial / "config.json")  # the others were shut down
     return result["out"]

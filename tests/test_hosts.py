@@ -17,6 +17,7 @@ import cpsnav
 from cpsnav.cli import main
 from cpsnav.deploy.certs import make_certs
 from cpsnav.errors import ConfigError
+from cpsnav.runtime import shm
 from cpsnav.zenoh_session import free_port, write_credentials
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -125,10 +126,17 @@ def _cpsnav(*args: str, log: Path) -> subprocess.Popen:
 
 
 def _stop(procs: list[subprocess.Popen]) -> None:
+    """SIGTERM (each leaves as on a user's stop, removing its shared memory), SIGKILL after
+    10 s."""
     for p in procs:
         if p.poll() is None:
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(10)
+        except subprocess.TimeoutExpired:
             p.kill()
-        p.wait()
+            p.wait()
 
 
 @pytest.fixture
@@ -202,6 +210,7 @@ def test_a_remote_agent_that_dies_mid_run_is_named(router, tmp_path):
                             "--auth", str(creds), log=tmp_path / f"{name}.log")
               for name in ("sensor", "guidance", "plant")}
     err = tmp_path / "launcher.err"
+    killed = shm.SegmentLog()
     with open(err, "wb") as log:
         launcher = subprocess.Popen(
             [sys.executable, "-m", "cpsnav.cli", "run", FIG20, "--duration", "30", "--set",
@@ -214,6 +223,7 @@ def test_a_remote_agent_that_dies_mid_run_is_named(router, tmp_path):
         while "RTF" not in err.read_text():  # the status line: the run is under way
             assert launcher.poll() is None and time.monotonic() < deadline, err.read_text()
             time.sleep(0.05)
+        killed.record([agents["plant"].pid])  # killed so, it removes none of its segments
         agents["plant"].kill()
         out, _ = launcher.communicate(timeout=60)
         assert launcher.returncode == 1
@@ -221,3 +231,4 @@ def test_a_remote_agent_that_dies_mid_run_is_named(router, tmp_path):
                 "token (died, hung or disconnected))") in out
     finally:
         _stop([launcher, *agents.values()])
+        killed.remove()

@@ -14,6 +14,7 @@ from test_graph_zenoh import scenario
 from cpsnav.node import Delivery
 from cpsnav.nodes import node_factory
 from cpsnav.record import Recorder
+from cpsnav.runtime import shm
 from cpsnav.runtime.inbound import reported_node_drops
 from cpsnav.runtime.inproc import run_inproc
 
@@ -85,10 +86,12 @@ def test_a_launcher_killed_in_start_up_takes_its_agents_and_recorder_along(tmp_p
 def test_a_launcher_killed_mid_run_leaves_the_recorders_aborted_summary(tmp_path):
     launcher = _launch(tmp_path, 120.0)
     pids: set[int] = set()
+    killed = shm.SegmentLog()
     try:
         assert launcher.stderr.readline().startswith("t ")  # the run has started
         pids = _children(launcher.pid)
         time.sleep(1.0)
+        killed.record([launcher.pid, *pids])  # a process killed so removes none of its segments
         os.kill(launcher.pid, signal.SIGKILL)
         assert not _wait_gone(pids, 15.0)
         (partial,) = tmp_path.glob("out.partial-*")
@@ -98,6 +101,7 @@ def test_a_launcher_killed_mid_run_leaves_the_recorders_aborted_summary(tmp_path
         assert "BrokenPipe" not in (partial / "logs" / "recorder.log").read_text()
     finally:
         _kill_all(launcher, pids)
+        killed.remove()
 
 
 class _Garbage:

@@ -98,3 +98,35 @@ def test_mapped_segments_reads_a_live_process_maps():
         assert path not in shm.mapped_segments(os.getpid())
     finally:
         path.unlink()
+
+
+_SESSION = """
+import json, os, sys
+from cpsnav.runtime import shm
+from cpsnav.zenoh_session import SharedPayloads, open_session
+if sys.argv[1] == "hook":
+    shm.remove_mapped_at_exit()
+with open_session() as session:
+    pub = session.declare_publisher("cpsnav-test/shm")
+    pub.put(SharedPayloads().build([bytes(1 << 17)]))  # from this process's own pool
+    print(json.dumps({str(p): p.stat().st_size for p in shm.mapped_segments(os.getpid())}))
+"""
+
+
+@pytest.mark.parametrize("hook", [True, False])
+def test_a_process_with_the_exit_hook_leaves_no_segment_it_mapped(foreign, hook):
+    import json
+
+    done = subprocess.run([sys.executable, "-c", _SESSION, "hook" if hook else "none"],
+                          capture_output=True, text=True, timeout=60, check=True)
+    sizes = {Path(p): size for p, size in json.loads(done.stdout).items()}
+    try:
+        assert max(sizes.values(), default=0) >= 1 << 17, "no pool was mapped: nothing tested"
+        left = {p for p in sizes if p.exists()}
+        if hook:
+            assert not left, f"left behind: {sorted(p.name for p in left)}"
+        else:  # what a process leaves without it: so the test above can fail
+            assert left
+        assert foreign.exists()  # a segment a live process outside holds is never touched
+    finally:
+        shm.remove_unheld(sizes)

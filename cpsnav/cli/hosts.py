@@ -65,6 +65,8 @@ def credentials(args: argparse.Namespace) -> Path | None:
 def _router(args: argparse.Namespace) -> int:
     import zenoh
 
+    from cpsnav.runtime import shm
+
     base = None
     if args.config:
         try:
@@ -84,6 +86,7 @@ def _router(args: argparse.Namespace) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    shm.remove_mapped_at_exit()
     session = zenoh.open(conf)
     try:
         print(f"cpsnav router: listening on {conf.get_json('listen/endpoints')} "

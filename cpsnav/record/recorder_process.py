@@ -45,7 +45,7 @@ from cpsnav.errors import MessageError, RecorderFailure, Rejected
 from cpsnav.graph import end_ns
 from cpsnav.messages import DepthFrame, Message, decode, encode
 from cpsnav.node import final_progress
-from cpsnav.runtime import inbound, wire
+from cpsnav.runtime import inbound, shm, wire
 from cpsnav.runtime.inbound import Drops
 from cpsnav.runtime.procs import CHILD_ENV, describe_exit
 from cpsnav.runtime.stats import cpu_s, process_usage
@@ -295,6 +295,7 @@ class _BusFeed:
         self.after_stop = 0  # emits after stop_ns, not recorded
         self.reported = False
         self.cpu_start: float | None = None  # CPU seconds at the first bulk: the run's start
+        shm.remove_mapped_at_exit()
         self.session = zenoh.open(join_config(connect, auth, router, insecure, certs))
         self._sub = subscribe_queue(self.session, wire.out_key(prefix, "*", "bulk"),
                                     lambda received: queue_.put(("sample", received)))

@@ -55,7 +55,7 @@ from cpsnav.faults import crc, missed_steps
 from cpsnav.graph import Graph
 from cpsnav.messages import encode
 from cpsnav.node import NS_PER_S, Delivery, Node, NodeSpec, check_emit, drop_counts, step_time
-from cpsnav.runtime import inbound, wire
+from cpsnav.runtime import inbound, shm, wire
 from cpsnav.runtime.inbound import Drops, MessageCheck
 from cpsnav.runtime.outbox import Outbox, Taken
 from cpsnav.runtime.peer import PeerSchedule
@@ -372,6 +372,7 @@ def serve(graph: Graph, name: str, node: Node, connect: str, prefix: str, mode: 
     the scenario's (cpsnav.config.digest), said by a token before the agent's `alive` one;
     `recording`: the scenario's (what the recorder writes: its bulks carry the rest of the
     depth frames as digests; None: every frame in full)."""
+    shm.remove_mapped_at_exit()
     session = zenoh.open(join_config(connect, auth, router, insecure, certs, name))
     agent = None
     config_token = session.liveliness().declare_token(wire.config_key(prefix, name, digest))

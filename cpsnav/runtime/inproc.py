@@ -161,12 +161,12 @@ def run_inproc(
 
     Every emit goes to `sink.on_emit` (payload None) and every edge decision to
     `sink.on_fates` (a grant's together). `on_progress(sim_time_s)` is called about every
-    0.5 s of sim time and at the end. wall_time_s counts from the first step (node construction excluded).
-    realtime=True paces the same lockstep schedule to the wall clock (steps at
-    t start no earlier than start + t): the results are identical to lockstep, only the
-    pacing is real. Ctrl-C gives status "aborted" with what ran so far delivered to the
-    sink; any other exception also gives "aborted" with its text (and traceback) in the
-    outcome; nothing is re-raised, the caller decides the exit code.
+    0.5 s of sim time and at the end. wall_time_s counts from the first step (node
+    construction excluded). realtime=True paces the same lockstep schedule to the wall
+    clock (steps at t start no earlier than start + t): the results are identical to
+    lockstep, only the pacing is real. Ctrl-C gives status "aborted" with what ran so far
+    delivered to the sink; any other exception also gives "aborted" with its text (and
+    traceback) in the outcome; nothing is re-raised, the caller decides the exit code.
     """
     run = _Run(graph, factory, sink, on_progress, realtime)
     start = _clock()

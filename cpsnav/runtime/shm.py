@@ -148,16 +148,38 @@ class SegmentLog:
 
 
 _at_exit: set[Path] = set()
+_mapped_at_exit = False
+_registered = False
 
 
 def _remove_at_exit() -> None:
-    remove_unheld(_at_exit, held_here_ok=_at_exit)
+    paths = _at_exit | (mapped_segments(os.getpid()) if _mapped_at_exit else set())
+    remove_unheld(paths, held_here_ok=paths)
+
+
+def _register() -> None:
+    global _registered
+    if not _registered:
+        atexit.register(_remove_at_exit)
+        _registered = True
 
 
 def remove_at_exit(paths: Iterable[Path]) -> None:
     """At interpreter exit, unlink the segments in `paths` that no other live process holds
     (this process's own pools: Zenoh keeps them mapped after their session closed, and a
     pool still in use must keep its name, as a reader opens it by name)."""
-    if not _at_exit:
-        atexit.register(_remove_at_exit)
+    _register()
     _at_exit.update(paths)
+
+
+def remove_mapped_at_exit() -> None:
+    """At interpreter exit, unlink every segment this process maps then that no other live
+    process holds: its own pools, and those it received from processes gone already. For a
+    process with a Zenoh session that does not launch the run it takes part in (an agent,
+    the recorder, a router; on another host too), which otherwise leaves them behind at any
+    exit (a launcher's SegmentLog can remove only what its own children mapped, and nothing
+    of a process started elsewhere). A process killed by a signal it does not handle runs
+    no exit handler: its segments stay."""
+    global _mapped_at_exit
+    _register()
+    _mapped_at_exit = True
