@@ -19,6 +19,10 @@ only the ones that, after the run (`SegmentLog.remove`), are
   launcher itself, and by nobody else (per /proc/locks); it is unlinked too (that frees its
   name; its memory goes when the launcher unmaps it, at the latest when it exits).
 
+Every other process with a session (an agent, the recorder, a router, an agent started on
+another host) removes at its exit the segments it then maps that no other live process
+holds (`remove_mapped_at_exit`, the same rule), which covers those no launcher sees.
+
 Why that is safe: nothing is deleted by pattern, so the segments of other runs, tests and
 users sharing the machine are never candidates; a candidate still in use (by anyone, even a
 process outside the run that mapped it meanwhile) is locked and skipped; a file replaced
