@@ -30,6 +30,7 @@ Calls may come from several threads: one lock serialises them.
 import json
 import threading
 import time
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any, Literal
 
@@ -170,7 +171,7 @@ class Recorder:
     def on_fate(self, edge: str, record: FateRecord) -> None:
         self.on_fates(((edge, record),))
 
-    def on_fates(self, routed) -> None:
+    def on_fates(self, routed: Iterable[tuple[str, FateRecord]]) -> None:
         """Several edge decisions, (edge, record) in order (one lock for them all)."""
         with self._lock:
             self._check_open()

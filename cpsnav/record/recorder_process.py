@@ -37,6 +37,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -147,7 +148,7 @@ class RecorderProcess:
     def on_fate(self, edge: str, record: FateRecord) -> None:
         self._queue.put(("fate", edge, record))
 
-    def on_fates(self, routed) -> None:
+    def on_fates(self, routed: Iterable[tuple[str, FateRecord]]) -> None:
         for edge, record in routed:
             self._queue.put(("fate", edge, record))
 

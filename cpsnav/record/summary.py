@@ -88,13 +88,13 @@ class SummaryBuilder:
     failed: dict[str, set[float]] = field(default_factory=lambda: {c: set() for c in CHECKS})
     first_fail_s: float | None = None
 
-    def add_time(self, t_ns: int) -> None:
-        """An emit at t_ns of a message the summary does not read (a depth frame)."""
-        self.t_max_ns = max(self.t_max_ns, t_ns)
-
     def __post_init__(self) -> None:
         self._kept = {Truth: self.truth, Reference: self.reference, Collision: self.collisions,
                       MonitorSample: self.samples, LossHold: self.holds}  # by message type
+
+    def add_time(self, t_ns: int) -> None:
+        """An emit at t_ns of a message the summary does not read (a depth frame)."""
+        self.t_max_ns = max(self.t_max_ns, t_ns)
 
     def add_emit(self, t_ns: int, msg: Message) -> None:
         if t_ns > self.t_max_ns:
