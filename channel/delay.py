@@ -18,6 +18,7 @@ import numpy as np
 
 from channel.seeding import DrawStream
 from channel.specs import STD_NORMAL, ConstantDelay, DelaySpec, ParetoDelay, UniformDelay
+from cpsnav.numerics import libm
 
 _P_EPS = 1e-15  # keeps inverse-CDF arguments inside (0, 1)
 
@@ -29,8 +30,8 @@ def inverse_cdf(spec: DelaySpec, u: np.ndarray) -> np.ndarray:
         return np.full(u.shape, spec.base_s)
     if isinstance(spec, UniformDelay):
         return spec.base_s + spec.jitter_s * u
-    if isinstance(spec, ParetoDelay):
-        return spec.base_s + spec.scale * (1.0 - u) ** (-1.0 / spec.shape)
+    if isinstance(spec, ParetoDelay):  # the C library's pow, not numpy's (cpsnav.numerics)
+        return spec.base_s + spec.scale * libm(math.pow, 1.0 - u, -1.0 / spec.shape)
     a, b = spec.bounds()
     lo, hi = STD_NORMAL.cdf(a), STD_NORMAL.cdf(b)
     p = np.clip(lo + u * (hi - lo), _P_EPS, 1.0 - _P_EPS)

@@ -33,6 +33,7 @@ import numpy as np
 
 from cpsnav.control.smc import surfaces
 from cpsnav.control.tracking import error_dynamics
+from cpsnav.numerics import smallest_eigenvalue_3x3
 
 Errors = tuple[float, float, float]
 
@@ -80,8 +81,11 @@ def krasovskii_q(
 def krasovskii_min_eigenvalue(
     s1: float, s2: float, z: float, vd: float, wd: float, k1: float, k2: float
 ) -> float:
-    """Smallest eigenvalue of Q: Theorem 1's condition holds at this state when it is > 0."""
-    return float(np.linalg.eigvalsh(krasovskii_q(s1, s2, z, vd, wd, k1, k2))[0])
+    """Smallest eigenvalue of Q: Theorem 1's condition holds at this state when it is > 0
+    (the same bits on every CPU, cpsnav.numerics)."""
+    (q00, q01, q02), (_, q11, q12), (_, _, q22) = krasovskii_q(s1, s2, z, vd, wd, k1,
+                                                               k2).tolist()
+    return smallest_eigenvalue_3x3(q00, q01, q02, q11, q12, q22)
 
 
 def theorem2_assumption(s1: float, s2: float, k1: float, k2: float) -> bool:

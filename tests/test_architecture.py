@@ -31,17 +31,24 @@ CMD = "controller.cmd->plant.cmd"
 # Issue 15's payload digest (cpsnav.payload_digest: XXH3-128 in place of sha256) changed all,
 # and nothing else did: with sha256 put back as the payload digest, every run gave its
 # previous hash here.
+# cpsnav.numerics (the same bits on every CPU) changed all: the monitor's smallest
+# eigenvalue of Q by Jacobi rotations, not LAPACK's eigvalsh through OpenBLAS's per-CPU
+# kernels, moves min_eig_q in its last bits (alone it gives section7_*'s new hashes: with
+# eigvalsh back, their old ones); the fuzzy centroid's correctly rounded sums and the box
+# corners in plain float64 (no BLAS) move the camera scenarios' courses by up to 1e-12
+# relative (min_clearance_m, distance_travelled_m); no verdict, collision or count changed.
+# The camera set-up's C-library trigonometry changed no frame here.
 PINNED = {
-    "controller_restart": "43ad8c4c40716b5bb7764ae5e69f07afbc5357a69bea445485f8c1ba047715a7",
-    "fig18_no_loss": "1213eb9ccf5a73aa9cf20734e48d7776247f07fe234517627a504255bd8ebb6d",
-    "fig19_random_loss": "2971f8077b28bcda17c48208094d7d2cd31e8013ce759647ea1501c770e6a12d",
-    "fig20_burst_loss": "591d130b6c5a03755849f1c4d81a2a81e9de9fe2392956ae152b737317931fd8",
-    "fig21_comparison": "44ef3e3dc6e90ec5f58eb28f663749c5d76d5d3cace5e04653528f3170a74fb2",
-    "section7_circle": "e029428e0a5846045090310d4e1ba68789d2826bc44c90a373e5bbe95e3ddecb",
-    "section7_line": "ad4a8aa5933beb3e85b9f20d614895d9787cb44a2dc91c7387c6d23c2b475a04",
-    "section7_random": "22b87380d5065d9607612cc84c48c985b22f6c774fe64ccc69205e6585dcbe0e",
-    "section7_setpoint": "f7c0be3dfdfcea7bda85324634dbfc71ff80301204db0f7f465347ed229cc174",
-    "two_obstacles": "aac567d5f657e8c351c9a062c96be210395459e7fb523bb28258afd30481e16d",
+    "controller_restart": "ea0eb2d13cd97f2385e2211f093d44e2897de51b76d0a81de4687a297875ce74",
+    "fig18_no_loss": "c8b240b6f516a2d3c9d4db5d8336c552bddde1877721988922649411bb6eb06f",
+    "fig19_random_loss": "862e6b7b1f35e31414d6b33aa086cec66385f56e8688f633fd78dbbcb6f10133",
+    "fig20_burst_loss": "46efb72cf3ffaa31000c5ef2d5350090e0b5c402481563d9d9982b4dd4452d4e",
+    "fig21_comparison": "d3dfb4c5c239d361c26e2a98690d68bc66b58700c8432822aae7392ed1ec97a0",
+    "section7_circle": "3211f9f2571df3434960c040100e59c11bca5c136532e0b294ff906388005b32",
+    "section7_line": "3fa938d1c1f4e760553f10d4cb8e6d2dac8d1a0416c7cef540233629d4372fc5",
+    "section7_random": "d4756fb838b16798eac9776a1945dbbaa37f33d1a63c6292f82f990465e991d3",
+    "section7_setpoint": "955fd02279ef9f6608e86047192e81f820fcd8712dc70fd0f1e1d1ebc0bf8264",
+    "two_obstacles": "d0701e901d3e83a0d966851665ebf4c9fca189e465239118b49ce1c1f0ac4850",
 }
 
 

@@ -24,6 +24,7 @@ from channel.loss.base import LossDecision, LossModel, check_seq, check_seqs, ch
 from channel.seeding import BLOCK, DrawStream
 from channel.specs import GilbertElliott as GilbertElliottSpec
 from channel.specs import check_positive, check_prob
+from cpsnav.numerics import libm
 
 
 class TimedGilbertElliott(LossModel):
@@ -47,7 +48,8 @@ class TimedGilbertElliott(LossModel):
         while self._switch.size == 0 or self._switch[-1] <= t_max:
             v = self._sojourns.range(self._switch.size, BLOCK)
             offset = self._switch[-1] if self._switch.size else 0.0
-            block = offset + np.cumsum(-self._means * np.log1p(-v))
+            # the C library's log1p, not numpy's (cpsnav.numerics)
+            block = offset + np.cumsum(-self._means * libm(math.log1p, -v))
             self._switch = np.concatenate([self._switch, block])
 
     def states(self, t: np.ndarray) -> np.ndarray:

@@ -13,6 +13,8 @@ Parameters (fixed by the paper's Tables I-II and its 0.212 m/s example):
   aggregation, centroid (4) over 101 evenly spaced samples of [0, 0.3] (0.21217 at 2 m).
 """
 
+import math
+
 import numpy as np
 
 INPUT_MAX = 3.0  # m, top of the input range; used for open space
@@ -61,8 +63,12 @@ def fuzzy_speed_array(depth_m: np.ndarray) -> np.ndarray:
     aggregated = np.zeros(z.shape + OUTPUT_SAMPLES.shape)
     for rule_in, rule_out in _RULES:
         np.maximum(aggregated, np.minimum(mu_in[rule_in], _OUT[rule_out]), out=aggregated)
-    # (4) centroid, sampled; every depth fires at least one rule, so the sum is positive
-    return (aggregated @ OUTPUT_SAMPLES) / aggregated.sum(axis=-1)
+    # (4) centroid, sampled; every depth fires at least one rule, so the sum is positive.
+    # Both sums correctly rounded (math.fsum, ours): the same bits on every CPU, which a
+    # BLAS dot product or numpy's SIMD reduction does not promise (cpsnav.numerics)
+    rows = aggregated.reshape(-1, OUTPUT_SAMPLES.size)
+    centroids = [math.fsum(row * OUTPUT_SAMPLES) / math.fsum(row) for row in rows]
+    return np.array(centroids).reshape(z.shape)
 
 
 def fuzzy_speed(depth_m: float) -> float:

@@ -47,6 +47,7 @@ import numpy as np
 
 from cpsnav.config import Box, Cylinder, SensorConfig, Wall
 from cpsnav.errors import ConfigError
+from cpsnav.numerics import libm
 from cpsnav.sensing.noise import NoiseBank, axial_sigma, standard_normals, standard_normals_bound
 from cpsnav.sensing.raycast import AzimuthGrid, FootprintSet
 
@@ -85,7 +86,11 @@ class DepthCamera:
         cap = np.float32(2.0 * config.max_range)  # finite stand-in for "no surface"
         self._floor_capped = np.minimum(floor_row.astype(np.float32), cap)  # per row
         self._inv_rz = 1.0 / np.where(rz != 0, rz, -1e-12)  # a horizontal ray counts as down
-        azimuth = np.arctan2(np.broadcast_to(ry, hnorm.shape), np.broadcast_to(rx, hnorm.shape))
+        # the C library's atan2 and tan (not numpy's, which are SIMD code on some CPUs and
+        # differ in the last bit there: cpsnav.numerics); set-up only: a camera is built in
+        # about 31 ms instead of 13
+        azimuth = libm(math.atan2, np.broadcast_to(ry, hnorm.shape),
+                       np.broadcast_to(rx, hnorm.shape))
         self._grid = AzimuthGrid.spanning(float(azimuth.min()), float(azimuth.max()), azimuth_bins)
         self._bin = self._grid.index(azimuth).astype(np.int32)
         tan_el = rz[:, None] / hnorm
@@ -94,7 +99,9 @@ class DepthCamera:
         # (rising in v); a pixel's forward distance is its bin centre's within
         # tan(azimuth) * step / 2 relative: a margin of a whole step, and 1e-5 for rounding.
         self._neg_slope = -rz / rx[:, 0]
-        self._forward_margin = float(np.abs(np.tan(azimuth)).max()) * self._grid.step + 1e-5
+        # |tan| is largest at an end of the azimuths (all within (-pi/2, pi/2): rx > 0)
+        tan_max = max(abs(math.tan(float(azimuth.min()))), abs(math.tan(float(azimuth.max()))))
+        self._forward_margin = tan_max * self._grid.step + 1e-5
         self._cos_bins = np.ascontiguousarray(self._grid.directions_t[0])
         # The same in horizontal distances (all monotone in v): steepest ray, farthest floor.
         self._row_min_tan = -tan_el.min(axis=1)  # negated: rising in v
@@ -111,7 +118,8 @@ class DepthCamera:
         # fx r_x per row, the tangents per bin edge): a compiled call takes an array faster
         # than a tuple.
         edges = self._grid.start + (np.arange(azimuth_bins + 1) - 0.5) * self._grid.step
-        self._columns_of = np.concatenate([[config.cx], config.fx * rx[:, 0], np.tan(edges)])
+        self._columns_of = np.concatenate([[config.cx], config.fx * rx[:, 0],
+                                           libm(math.tan, edges)])
         self._lo = np.nextafter(np.float32(config.min_range), np.float32(0))  # keep min_range
         self._hi = np.float32(config.max_range)
         self._column_s = np.full(azimuth_bins, np.inf, dtype=np.float32)

@@ -15,12 +15,14 @@ width.
 """
 
 import importlib
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from cpsnav.config import Box, Cylinder, Wall
 from cpsnav.geometry import footprint_polygon
+from cpsnav.numerics import libm
 
 
 @dataclass(frozen=True, eq=False)
@@ -34,10 +36,12 @@ class AzimuthGrid:
 
     @classmethod
     def spanning(cls, lo: float, hi: float, count: int) -> "AzimuthGrid":
-        """`count` bins whose first and last centres are `lo` and `hi`."""
+        """`count` bins whose first and last centres are `lo` and `hi` (their unit vectors by
+        the C library's cos and sin, cpsnav.numerics)."""
         step = (hi - lo) / (count - 1)
         centres = lo + step * np.arange(count)
-        return cls(lo, step, count, np.vstack([np.cos(centres), np.sin(centres)]))
+        directions = np.vstack([libm(math.cos, centres), libm(math.sin, centres)])
+        return cls(lo, step, count, directions)
 
     def index(self, azimuth: np.ndarray) -> np.ndarray:
         """The bin of each azimuth (nearest centre)."""
@@ -78,7 +82,8 @@ class FootprintSet:
         self.vertices = np.array(corners, dtype=float).reshape(len(polys), 4, 2)
         edges = np.roll(self.vertices, -1, axis=1) - self.vertices
         self.normals = np.ascontiguousarray(np.stack([edges[..., 1], -edges[..., 0]], axis=-1))
-        self.offsets = np.einsum("pij,pij->pi", self.normals, self.vertices)  # outward
+        self.offsets = (self.normals[..., 0] * self.vertices[..., 0]  # outward; each product
+                        + self.normals[..., 1] * self.vertices[..., 1])  # rounded: numerics
         self.centres = np.array([o.center for o in circles], dtype=float).reshape(-1, 2)
         self.radii = np.array([o.radius for o in circles], dtype=float)
         self.grid = grid
