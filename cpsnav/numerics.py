@@ -22,13 +22,18 @@ def libm(function: Callable[..., float], *arrays) -> np.ndarray:
     return np.frompyfunc(function, len(arrays), 1)(*arrays).astype(np.float64)
 
 
-def _rotation(app: float, aqq: float, apq: float) -> tuple[float, float]:
-    """(c, s) of the Jacobi rotation that zeroes apq (Golub and Van Loan, Algorithm 8.5.1)."""
+def _zeroed(app: float, aqq: float, apq: float, apr: float, aqr: float
+            ) -> tuple[float, float, float, float]:
+    """The Jacobi rotation in the plane (p, q) that zeroes a_pq (Golub and Van Loan,
+    Algorithm 8.5.1): the new a_pp, a_qq, a_pr, a_qr, r being the third index."""
     tau = (aqq - app) / (2.0 * apq)
     root = math.sqrt(1.0 + tau * tau)
     t = 1.0 / (tau + root) if tau >= 0.0 else -1.0 / (root - tau)
     c = 1.0 / math.sqrt(1.0 + t * t)
-    return c, t * c
+    s = t * c
+    return (c * c * app - 2.0 * c * s * apq + s * s * aqq,
+            s * s * app + 2.0 * c * s * apq + c * c * aqq,
+            c * apr - s * aqr, s * apr + c * aqr)
 
 
 def smallest_eigenvalue_3x3(a00: float, a01: float, a02: float, a11: float, a12: float,
@@ -41,22 +46,13 @@ def smallest_eigenvalue_3x3(a00: float, a01: float, a02: float, a11: float, a12:
         return math.nan
     for _ in range(16):  # 3 x 3: converged after 3-5 sweeps
         if a01 != 0.0:
-            c, s = _rotation(a00, a11, a01)
-            a00, a11 = (c * c * a00 - 2.0 * c * s * a01 + s * s * a11,
-                        s * s * a00 + 2.0 * c * s * a01 + c * c * a11)
-            a02, a12 = c * a02 - s * a12, s * a02 + c * a12
+            a00, a11, a02, a12 = _zeroed(a00, a11, a01, a02, a12)
             a01 = 0.0
         if a02 != 0.0:
-            c, s = _rotation(a00, a22, a02)
-            a00, a22 = (c * c * a00 - 2.0 * c * s * a02 + s * s * a22,
-                        s * s * a00 + 2.0 * c * s * a02 + c * c * a22)
-            a01, a12 = c * a01 - s * a12, s * a01 + c * a12
+            a00, a22, a01, a12 = _zeroed(a00, a22, a02, a01, a12)
             a02 = 0.0
         if a12 != 0.0:
-            c, s = _rotation(a11, a22, a12)
-            a11, a22 = (c * c * a11 - 2.0 * c * s * a12 + s * s * a22,
-                        s * s * a11 + 2.0 * c * s * a12 + c * c * a22)
-            a01, a02 = c * a01 - s * a02, s * a01 + c * a02
+            a11, a22, a01, a02 = _zeroed(a11, a22, a12, a01, a02)
             a12 = 0.0
         if abs(a01) + abs(a02) + abs(a12) <= 1e-17 * (abs(a00) + abs(a11) + abs(a22)):
             break
