@@ -67,7 +67,9 @@ def fuzzy_speed_array(depth_m: np.ndarray) -> np.ndarray:
     # Both sums correctly rounded (math.fsum, ours): the same bits on every CPU, which a
     # BLAS dot product or numpy's SIMD reduction does not promise (cpsnav.numerics)
     rows = aggregated.reshape(-1, OUTPUT_SAMPLES.size)
-    centroids = [math.fsum(row * OUTPUT_SAMPLES) / math.fsum(row) for row in rows]
+    products = (rows * OUTPUT_SAMPLES).tolist()  # Python floats: fsum takes them fastest
+    centroids = [math.fsum(p) / math.fsum(r) for p, r in zip(products, rows.tolist(),
+                                                              strict=True)]
     return np.array(centroids).reshape(z.shape)
 
 
