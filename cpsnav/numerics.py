@@ -2,7 +2,7 @@
 
 numpy's float64 trigonometry, powers and logarithms are SIMD code chosen per CPU: on a
 machine with AVX-512, np.arctan2, np.tan, np.power and np.log1p differ from the C library's
-in the last bit for about 1-7 % of arguments, and equal it without AVX-512 (measured with
+in the last bit for about 0.5-7 % of arguments, and equal it without AVX-512 (measured with
 NPY_DISABLE_CPU_FEATURES). LAPACK's eigvalsh and numpy's matmul go through the BLAS
 kernels OpenBLAS picks per CPU (OPENBLAS_CORETYPE), whose fused multiply-adds and orders of
 summation differ. So a run's inputs are computed here with the C library's functions

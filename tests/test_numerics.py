@@ -74,6 +74,7 @@ print(summary.content_hash)
 FIG20 = os.path.join(os.path.dirname(__file__), "..", "configs", "paper",
                      "fig20_burst_loss.yaml")
 _NO_SIMD = "X86_V3 X86_V4 AVX512_ICL AVX512_SPR"  # numpy: its SSE baseline only
+_CV_NO_SIMD = "SSE4.1,SSE4.2,POPCNT,AVX,FP16,AVX2,AVX_VNNI,AVX512F,AVX512-SKX,AVX512-CLX"
 
 
 def _content_hash(tmp_path, name: str, env: dict[str, str]) -> str:
@@ -85,12 +86,14 @@ def _content_hash(tmp_path, name: str, env: dict[str, str]) -> str:
 
 
 def test_a_run_is_the_same_under_other_cpus_kernels(tmp_path):
-    """numpy without AVX2 and AVX-512, OpenBLAS's kernels of an old and of a recent CPU
-    without AVX-512, numba compiling for a generic x86-64 (no AVX, no FMA): one hash."""
+    """numpy and OpenCV without any SIMD above SSE3, OpenBLAS's kernels of an old and of a
+    recent CPU without AVX-512, numba compiling for a generic x86-64 (no AVX, no FMA): one
+    hash."""
     hashes = {
         "this CPU": _content_hash(tmp_path, "here", {}),
         "no SIMD, Prescott BLAS": _content_hash(tmp_path, "old", {
-            "NPY_DISABLE_CPU_FEATURES": _NO_SIMD, "OPENBLAS_CORETYPE": "Prescott"}),
+            "NPY_DISABLE_CPU_FEATURES": _NO_SIMD, "OPENCV_CPU_DISABLE": _CV_NO_SIMD,
+            "OPENBLAS_CORETYPE": "Prescott"}),
         "Haswell BLAS": _content_hash(tmp_path, "haswell", {"OPENBLAS_CORETYPE": "Haswell"}),
         "generic numba": _content_hash(tmp_path, "generic", {
             "NUMBA_CPU_NAME": "generic", "NUMBA_CACHE_DIR": str(tmp_path / "numba")}),
