@@ -23,7 +23,7 @@ from cpsnav.record.read import read_run
 from cpsnav.record.recorder import RUN_METADATA
 from cpsnav.record.run_summary import Summary
 from cpsnav.rundir import CONFIG_NAME, MCAP_NAME, SUMMARY_NAME
-from cpsnav.versions import versions
+from cpsnav.versions import PLATFORM, versions
 
 VERIFY_DIR = "verify"
 _NOT_VERSIONS = ("config", "seed")  # the other keys of the run metadata record
@@ -86,7 +86,7 @@ def version_warnings(recorded: dict[str, str]) -> list[str]:
     none was recorded)."""
     if not recorded:
         return [NO_VERSIONS]
-    now = versions(tuple(name for name in recorded if name != "python"))
+    now = versions(tuple(name for name in recorded if name not in PLATFORM))
     return [f"{name} {recorded[name]} recorded, {now[name]} now: the rerun may differ"
             for name in sorted(recorded) if recorded[name] != now[name]]
 

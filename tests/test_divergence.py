@@ -169,6 +169,10 @@ def test_versions_come_from_the_recording_when_the_summary_has_none(run_dir, cop
     assert version_warnings(versions) == []
     assert version_warnings({"python": "2.7.0"}) == [
         f"python 2.7.0 recorded, {platform.python_version()} now: the rerun may differ"]
+    libc = " ".join(platform.libc_ver())  # the math functions are the C library's
+    assert versions["libc"] == libc and version_warnings({"libc": libc}) == []
+    assert version_warnings({"libc": "glibc 2.17", "numpy": versions["numpy"]}) == [
+        f"libc glibc 2.17 recorded, {libc} now: the rerun may differ"]
     (copy / "run.mcap").unlink()
     assert version_warnings(stored_versions(copy, {})) == [NO_VERSIONS]
 

@@ -94,5 +94,5 @@ def test_an_in_process_run_keeps_its_resolved_config(tmp_path):
     stored = json.loads((tmp_path / "config.json").read_text())
     assert stored["controller"]["k1"] == 4.5 and stored["run"]["transport"] == "inproc"
     assert summary.out_dir == tmp_path
-    assert set(summary["versions"]) == {"python", "cpsnav", "numpy", "pymunk",
+    assert set(summary["versions"]) == {"python", "libc", "cpsnav", "numpy", "pymunk",
                                         "opencv-python-headless", "xxhash"}
