@@ -22,8 +22,9 @@ Everything is a function of (seed, link name, seq, and the send times), never of
 from channel.config import ChannelConfig
 from channel.delay import DelayModel
 from channel.loss import build_loss_stack
+from channel.loss.base import NoLoss
 from channel.records import RATE_STATE, FateRecord
-from channel.specs import NoRate
+from channel.specs import ConstantDelay, NoRate
 from channel.timing import RateLimiter
 
 
@@ -42,6 +43,10 @@ class Link:
         self._channel_index = 0
         self._t_last: float | None = None
         self._horizon = float("-inf")
+        # ours: no down-sampler, loss, delay or deadline, so every message is delivered as
+        # it is sent, and `send` says so without asking the models (the same records)
+        self._ideal = (self._rate is None and isinstance(self._loss, NoLoss)
+                       and channel.delay == ConstantDelay() and self._deadline is None)
 
     def send(self, t_send: float) -> FateRecord:
         if self._t_last is not None and t_send < self._t_last:
@@ -50,6 +55,10 @@ class Link:
             )
         self._t_last = t_send
         seq, self._seq = self._seq, self._seq + 1
+        if self._ideal:
+            self._channel_index += 1
+            self._horizon = t_send
+            return FateRecord(self.name, seq, t_send, "delivered", NoLoss.labels[0], t_send)
         if self._rate is not None and not self._rate.accept(t_send):
             return FateRecord(self.name, seq, t_send, "dropped", RATE_STATE)
         decision = self._loss.decide(self._channel_index, t_send)

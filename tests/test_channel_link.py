@@ -122,6 +122,18 @@ def test_send_time_must_not_decrease():
         link.send(0.5)
 
 
+@pytest.mark.parametrize("fields", [{}, {"delay": {"kind": "constant", "base_s": 0.0},
+                                         "loss": []}])
+def test_an_ideal_link_gives_the_records_its_models_give(fields):
+    times = [0.0, 0.0, 0.01, 0.01, 0.02, 1.5]  # equal send times included
+    short, modelled = Link("cmd", _link(**fields), 3), Link("cmd", _link(**fields), 3)
+    assert short._ideal
+    modelled._ideal = False  # every message through the down-sampler, loss stack and delay
+    assert [short.send(t) for t in times] == [modelled.send(t) for t in times]
+    assert not Link("cmd", _link(delay={"kind": "constant", "base_s": 0.001}), 3)._ideal
+    assert not Link("cmd", _link(deadline_s=0.1), 3)._ideal
+
+
 # --- config ------------------------------------------------------------------------------
 
 
