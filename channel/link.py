@@ -44,7 +44,8 @@ class Link:
         self._t_last: float | None = None
         self._horizon = float("-inf")
         # ours: no down-sampler, loss, delay or deadline, so every message is delivered as
-        # it is sent, and `send` says so without asking the models (the same records)
+        # it is sent, and `send` says so without asking the models (the same records; the
+        # channel index and the FIFO horizon are then never read)
         self._ideal = (self._rate is None and isinstance(self._loss, NoLoss)
                        and channel.delay == ConstantDelay() and self._deadline is None)
 
@@ -56,8 +57,6 @@ class Link:
         self._t_last = t_send
         seq, self._seq = self._seq, self._seq + 1
         if self._ideal:
-            self._channel_index += 1
-            self._horizon = t_send
             return FateRecord(self.name, seq, t_send, "delivered", NoLoss.labels[0], t_send)
         if self._rate is not None and not self._rate.accept(t_send):
             return FateRecord(self.name, seq, t_send, "dropped", RATE_STATE)

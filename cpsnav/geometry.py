@@ -22,8 +22,9 @@ def box_corners(box: Box) -> np.ndarray:
 def wall_corners(wall: Wall) -> np.ndarray:
     """The four corners (4 x 2, counter-clockwise) of a wall segment with its thickness."""
     start, end = np.asarray(wall.start, dtype=float), np.asarray(wall.end, dtype=float)
-    dx, dy = end - start
-    along = (end - start) / math.sqrt(dx * dx + dy * dy)  # not a BLAS norm: cpsnav.numerics
+    delta = end - start
+    dx, dy = delta
+    along = delta / math.sqrt(dx * dx + dy * dy)  # not a BLAS norm: cpsnav.numerics
     normal = np.array([-along[1], along[0]]) * (wall.thickness / 2.0)
     return np.array([end + normal, start + normal, start - normal, end - normal])
 
