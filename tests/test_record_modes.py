@@ -91,11 +91,6 @@ def test_a_run_reports_its_step_times_and_processes(config):
     for name in nodes:  # an agent's CPU since the start is part of its life's
         usage = zenoh["process_usage"][name]
         assert 0 < usage["cpu_run_s"] < usage["cpu_s"], name
-    # no step waits on the monitor (a sink) or the recorder: they follow under SCHED_IDLE
-    policies = {name: usage["scheduling"] for name, usage in zenoh["process_usage"].items()}
-    assert policies == {**dict.fromkeys(nodes - {"monitor"}, "other"), "launcher": "other",
-                        "monitor": "idle", "recorder": "idle"}
-    assert inproc["process_usage"]["launcher"]["scheduling"] == "other"
 
 
 def test_none_refuses_an_output_folder(config, tmp_path):

@@ -22,8 +22,7 @@ launcher: skipped, and the run aborts), and the summary at the end. A bulk from 
 its node cannot have sent (cpsnav.runtime.inbound: garbage, a progress beyond the node's last
 step) is dropped and counted in the summary's `malformed_dropped`, never fatal. It runs in
 its own process group (Ctrl-C at the terminal reaches the launcher, which finishes the
-recording) with a lower CPU priority: it records in the time the simulation leaves (in
-lockstep under SCHED_IDLE, cpsnav.runtime.priority; in realtime at niceness +5). If the
+recording) with a lower CPU priority: it records in the time the simulation leaves. If the
 launcher disappears (its input ends; its stdout may break first), it finishes the file
 with status aborted and the error "launcher gone".
 """
@@ -49,12 +48,11 @@ from cpsnav.messages import DepthFrame, Message, decode, encode
 from cpsnav.node import final_progress
 from cpsnav.runtime import inbound, shm, wire
 from cpsnav.runtime.inbound import Drops
-from cpsnav.runtime.priority import follow_in_background
 from cpsnav.runtime.procs import CHILD_ENV, describe_exit
 from cpsnav.runtime.stats import cpu_s, process_usage
 
 STATUS_EVERY_S = 0.25
-NICE = 5  # realtime: the process's niceness increment, recording yields to the simulation
+NICE = 5  # the process's niceness increment: recording yields to the simulation
 BATCH = 256  # queued calls per write at most
 _HEAD = struct.Struct("<II")  # pickle length, number of out-of-band buffers
 _FINISH_TIMEOUT_S = 120.0
@@ -464,11 +462,8 @@ def main(argv: list[str] | None = None) -> int:
     from cpsnav.config import ScenarioConfig
     from cpsnav.record.recorder import Recorder
 
+    os.nice(NICE)
     config = ScenarioConfig.model_validate_json(args.config.read_text())
-    if config.run.mode == "lockstep":  # no step waits on the recorder
-        follow_in_background()  # before its threads and session: they inherit it
-    else:
-        os.nice(NICE)
     meta = json.loads(args.meta)
     recorder = Recorder(args.out, config, meta, args.live_port)
     return serve(recorder, config, meta, sys.stdin.buffer.raw, sys.stdout.buffer)

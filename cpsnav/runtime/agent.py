@@ -16,8 +16,7 @@ subscriber to the batches of each upstream node, its publishers, then the liveli
   progress allows (cpsnav.runtime.peer) with the node's generator named_rng(seed, name),
   decides its out-edges' fates, and publishes its batches and bulks (cpsnav.runtime.wire)
   when cpsnav.runtime.outbox says they are due; then it waits for the next upstream batch
-  (a node no other node waits on reads the bulks, and runs under SCHED_IDLE,
-  cpsnav.runtime.priority). A `stop` carrying a stop time T (an
+  (a node no other node waits on reads the bulks). A `stop` carrying a stop time T (an
   interrupt) makes T the run's end: it runs its steps up to T, publishes its last batch and
   bulk (also when it was already past T) and goes on as at the end. When it has run its
   last step it publishes a report (the one-way latency of every batch it received, its
@@ -60,7 +59,6 @@ from cpsnav.runtime import inbound, shm, wire
 from cpsnav.runtime.inbound import Drops, MessageCheck
 from cpsnav.runtime.outbox import Outbox, Taken
 from cpsnav.runtime.peer import PeerSchedule
-from cpsnav.runtime.priority import follow_in_background
 from cpsnav.runtime.stats import cpu_s, process_usage
 from cpsnav.seeding import named_rng
 from cpsnav.zenoh_session import (
@@ -375,13 +373,12 @@ def serve(graph: Graph, name: str, node: Node, connect: str, prefix: str, mode: 
     `recording`: the scenario's (what the recorder writes: its bulks carry the rest of the
     depth frames as digests; None: every frame in full)."""
     shm.remove_mapped_at_exit()
-    sched = PeerSchedule(graph, name, node.MAX_STEPS_PER_BATCH) if mode == "lockstep" else None
-    if sched is not None and sched.stream == "bulk":  # no step waits on this node
-        follow_in_background()  # before the session: its threads inherit it
     session = zenoh.open(join_config(connect, auth, router, insecure, certs, name))
     agent = None
     config_token = session.liveliness().declare_token(wire.config_key(prefix, name, digest))
     try:
+        batch = node.MAX_STEPS_PER_BATCH
+        sched = PeerSchedule(graph, name, batch) if mode == "lockstep" else None
         upstream = [] if sched is None else sorted(sched.progress)
         stream = "batch" if sched is None else sched.stream
         spec = graph.nodes[name].spec

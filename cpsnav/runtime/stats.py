@@ -1,11 +1,9 @@
 """Measurements for summaries and benchmarks: p50, p99, mean and max of samples in ns; a
-process's CPU time, peak resident memory and scheduling policy."""
+process's CPU time and peak resident memory."""
 
 import resource
 
 import numpy as np
-
-from cpsnav.runtime.priority import scheduling
 
 
 def summarize_ns(samples_ns) -> dict:
@@ -43,8 +41,6 @@ def peak_rss_mb() -> float:
 
 
 def process_usage(cpu_since_s: float = 0.0) -> dict:
-    """{cpu_s, max_rss_mb, scheduling} of this process: CPU seconds since `cpu_since_s` (a
-    cpu_s() value; 0: since it started), its peak resident memory so far (MiB) and its
-    scheduling policy (cpsnav.runtime.priority)."""
-    return {"cpu_s": cpu_s() - cpu_since_s, "max_rss_mb": peak_rss_mb(),
-            "scheduling": scheduling()}
+    """{cpu_s, max_rss_mb} of this process: CPU seconds since `cpu_since_s` (a cpu_s()
+    value; 0: since it started) and its peak resident memory so far (MiB)."""
+    return {"cpu_s": cpu_s() - cpu_since_s, "max_rss_mb": peak_rss_mb()}
