@@ -26,6 +26,9 @@ built, nothing is written). Each of these runs is launched from a fresh process 
   echo in another process; one-way legs and round trip / 2) on the idle machine and paced
   every 2 ms from its own processes alongside the probed run: how far the graph's own load
   slows every hop, raw or not. Callbacks are called as the bus's are (on Zenoh's thread).
+  From the probed run's timelines it also prints its critical path, split into the nodes'
+  steps, publishing, the probes' puts, transport, hand-over and receipt
+  (cpsnav.runtime.critical_path).
 Runs of one kind are repeated `--repeat` times, interleaved (the order reversed every other
 repeat): the RTF target takes the best run, the ratios the median over the repeats (each
 zenoh / inproc pair from one repeat).
@@ -243,6 +246,7 @@ def main() -> None:
     print(target("RTF zenoh / inproc, recording off (issue 15; in-process pays no recorder)",
                  off, ">=", RATIO_TARGET_15))
     print_hops(probed, idle, paced)
+    print_critical_path(probed)
 
 
 def pair_ratio(runs: dict, record: str) -> float:
@@ -331,6 +335,16 @@ def print_hops(probed: dict, idle: np.ndarray, paced: np.ndarray) -> None:
     print(f"  bus hop / paced ping-pong one-way p50 {bus['p50_ms'] / p(legs(paced), 50):.2f} "
           f"(the cost of the graph's load on a hop at the graph's busy moments)")
     print(target("bus / raw Zenoh hop p50, same run", hop_ratio, "<=", HOP_TARGET))
+
+
+def print_critical_path(probed: dict) -> None:
+    path = probed["critical_path"]
+    span = path["span_s"]
+    parts = ", ".join(f"{part} {s:.3f} s ({s / span:.0%})" for part, s in path["parts_s"].items())
+    steps = ", ".join(f"{node} {s:.3f}" for node, s in path["steps_s"].items())
+    print(f"  the probed run's critical path (cpsnav.runtime.critical_path): {span:.3f} s of its "
+          f"{probed['wall_time_s']:.3f} s, {path['hops']} hops: {parts}; steps by node (s): "
+          f"{steps}")
 
 
 def probed_run(duration: float | None, tmp: Path) -> tuple[dict, np.ndarray]:

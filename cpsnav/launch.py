@@ -132,9 +132,10 @@ def run(config: ScenarioConfig, out_dir: Path | None, status: bool = True,
     a run and `overwrite` is not given, or if recording.mode is `none` and out_dir is given
     (or not `none` and out_dir is None). `probe` (Zenoh, lockstep): the agents send a raw
     Zenoh probe before each batch, and the summary gives their one-way latency beside the
-    bus hops' (benchmarks/graph_speed.py). `live_port`: serve the run live to Foxglove
-    (ConfigError before anything starts if foxglove-sdk is missing, the port is taken or
-    recording.mode is not `full`). `hosts` (a cpsnav.Hosts): how to join a run over
+    bus hops' and where the run's time went along its critical path (`critical_path`,
+    cpsnav.runtime.critical_path; benchmarks/graph_speed.py). `live_port`: serve the run
+    live to Foxglove (ConfigError before anything starts if foxglove-sdk is missing, the
+    port is taken or recording.mode is not `full`). `hosts` (a cpsnav.Hosts): how to join a run over
     several hosts (the scenario's deployment); ConfigError before anything starts if it
     cannot be (e.g. a plain link off loopback without `insecure`,
     cpsnav.deploy.tls.check_secure)."""

@@ -148,6 +148,13 @@ def test_probes_time_a_raw_zenoh_hop_beside_every_bus_hop_and_change_nothing(inp
         assert hops["n"] > 0 and abs(raw[link]["n"] - hops["n"]) <= 1, link
         assert 0 < raw[link]["p50_ms"] < 1000
     assert summary["raw_hop_malformed_dropped"] == 0
+    # the agents' timelines: the critical path's parts cover its span, which is the run's
+    path = summary["critical_path"]
+    assert 0.5 * summary["wall_time_s"] < path["span_s"] <= summary["wall_time_s"]
+    assert all(v >= 0 for v in path["parts_s"].values())
+    assert sum(path["parts_s"].values()) == pytest.approx(path["span_s"], abs=1e-6)
+    assert path["hops"] >= 4 * 29  # four hops a controller period, 30 periods in 3 s
+    assert {"plant", "sensor", "guidance", "controller"} <= set(path["steps_s"])
 
 
 class _Sample:

@@ -24,7 +24,8 @@ subscriber to the batches of each upstream node, its publishers, then the liveli
   seconds (over its life, and since the start: cpu_run_s) and peak RSS).
 - `--probe` (lockstep, for benchmarks/graph_speed.py): before each batch the agent also puts
   a raw 8-byte stamp on the same session (cpsnav.runtime.wire PROBE), and its report gives
-  the one-way latency of its upstream nodes' probes beside that of their batches.
+  the one-way latency of its upstream nodes' probes beside that of their batches, and its
+  timeline: its runs of steps, receipts and probes (cpsnav.runtime.critical_path).
 - realtime: after `start` (t0 on the shared monotonic clock), step k runs at t0 plus its
   step time (cpsnav.node.step_time) with the arrivals since the previous step as
   its inbox; at `stop` it publishes a report (per-port latency, lateness and period jitter
@@ -103,6 +104,8 @@ class Agent:
                                                 for up in upstream)
         )]
         self.probe_ns: dict[str, list[int]] = {up: [] for up in upstream} if probe else {}
+        # probing: runs of steps and receipts (cpsnav.runtime.critical_path)
+        self.timeline = {"runs": [], "receipts": [], "probes": []} if probe else None
         self.probes_malformed = 0
         self.probes: dict[str, zenoh.Publisher] = {}
         if probe:
@@ -194,8 +197,12 @@ class Agent:
                 continue
             key, head, payload, arrival = item
             if isinstance(head, wire.BatchHeader):
+                taken = time.monotonic_ns()
                 if self._receive(sched, key, head, payload):
-                    hops[wire.split_key(key)[0]].append(arrival - head.sent_ns)
+                    sender = wire.split_key(key)[0]
+                    hops[sender].append(arrival - head.sent_ns)
+                    if self.timeline is not None:
+                        self.timeline["receipts"].append([sender, head.sent_ns, arrival, taken])
             elif isinstance(head, wire.StartHeader):
                 started = self._wait_peers(sched.downstream)
                 cpu_start = cpu_s()
@@ -219,7 +226,8 @@ class Agent:
                   "probes_malformed": self.probes_malformed,
                   "malformed_dropped": self.drops.counts, "node_drops": drop_counts(self.node),
                   "fault_rejected": sched.rejected, "fault_missed_steps": missed_steps(
-                      {self.name: self.node})}
+                      {self.name: self.node}),
+                  **({} if self.timeline is None else {"timeline": self.timeline})}
         self.pubs["report"].put(wire.encode_report(report), attachment=wire.ReportHeader().pack())
         while not self.stop.is_set():  # until stop: late batches of upstream nodes are ignored
             item = self._next(_POLL_S)
@@ -271,6 +279,8 @@ class Agent:
                 self.seq[e.port] = seq + 1
                 items.append(wire.Item(e.port, t_ns, seq, len(data), crc(data)))
                 chunks.append(data)
+        if self.timeline is not None:
+            self.timeline["runs"].append([begin, time.monotonic_ns()])
         due = outbox.add(items, chunks, sched.route(items))
         busy = time.monotonic_ns() - begin
         for stream, progress, taken in due:
@@ -281,8 +291,11 @@ class Agent:
         """Publish a batch (stamped before it is packed), after its probe if probing."""
         chunks, items, fates = taken
         if self.probes:
-            self.probes[stream].put(wire.PROBE.pack(time.monotonic_ns()))
+            before = time.monotonic_ns()
+            self.probes[stream].put(wire.PROBE.pack(before))
         head = wire.BatchHeader(progress_ns, time.monotonic_ns(), items, fates)
+        if self.timeline is not None:  # what the probe's put took before the batch's stamp
+            self.timeline["probes"].append([head.sent_ns, head.sent_ns - before])
         self.pubs[stream].put(self.payloads.build(chunks), attachment=head.pack())
 
     # --- realtime ------------------------------------------------------------------------

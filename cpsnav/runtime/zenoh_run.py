@@ -45,6 +45,7 @@ from cpsnav.errors import (
 from cpsnav.graph import Graph
 from cpsnav.node import NS_PER_S
 from cpsnav.runtime import inbound, signals, wire
+from cpsnav.runtime.critical_path import check_timeline, critical_path
 from cpsnav.runtime.inbound import Drops
 from cpsnav.runtime.procs import AgentProcesses
 from cpsnav.runtime.shm import SegmentLog
@@ -209,6 +210,8 @@ def _lockstep_report(node: str, names: tuple[str, ...], payload: bytes) -> dict:
     if node not in names or not isinstance(report, dict) or report.get("node") != node or any(
             f not in report for f in _REPORT_FIELDS):
         raise Rejected("message", f"not a report of {node}")
+    if "timeline" in report:
+        check_timeline(report["timeline"])
     return report
 
 
@@ -335,6 +338,8 @@ def _lockstep(graph: Graph, recorder, inbox, pubs, agents, line, timing: dict) -
                                             for link, h in sorted(hops.items())}
     if "raw_hop_ms" in timing:
         timing["raw_hop_malformed_dropped"] = sum(r["probes_malformed"] for r in reports.values())
+        timing["critical_path"] = critical_path({n: r["timeline"] for n, r in reports.items()
+                                                 if "timeline" in r})
     timing["agent_busy_s"] = {n: r["busy_ns"] / 1e9 for n, r in sorted(reports.items())}
     timing.update(inbound.report_figures(
         reports, {"hub": {"malformed_dropped": watch.drops.counts}}))
