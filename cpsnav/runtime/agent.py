@@ -104,7 +104,7 @@ class Agent:
                                                 for up in upstream)
         )]
         self.probe_ns: dict[str, list[int]] = {up: [] for up in upstream} if probe else {}
-        # probing: runs of steps and receipts (cpsnav.runtime.critical_path)
+        # probing: its runs of steps, receipts and probes (cpsnav.runtime.critical_path)
         self.timeline = {"runs": [], "receipts": [], "probes": []} if probe else None
         self.probes_malformed = 0
         self.probes: dict[str, zenoh.Publisher] = {}

@@ -32,13 +32,13 @@ def check_timeline(timeline: object) -> None:
     agent's report, cpsnav.runtime.agent)."""
     if not isinstance(timeline, dict) or set(timeline) != {"runs", "receipts", "probes"}:
         raise Rejected("message", "a timeline is {runs, receipts, probes}")
-    receipts = timeline["receipts"]
     for name in ("runs", "probes"):
         pairs = timeline[name]
         if not (isinstance(pairs, list) and all(
                 isinstance(r, list) and len(r) == 2 and all(type(t) is int for t in r)
                 for r in pairs)):
             raise Rejected("message", f"a timeline's {name} are pairs of integers")
+    receipts = timeline["receipts"]
     if not (isinstance(receipts, list) and all(
             isinstance(r, list) and len(r) == 4 and type(r[0]) is str
             and all(type(t) is int for t in r[1:]) for r in receipts)):
