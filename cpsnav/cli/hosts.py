@@ -86,8 +86,7 @@ def _router(args: argparse.Namespace) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    shm.remove_mapped_at_exit()
-    session = zenoh.open(conf)
+    session = shm.open_cleaned_at_exit(conf)
     try:
         print(f"cpsnav router: listening on {conf.get_json('listen/endpoints')} "
               f"(zid {session.info.zid()})", flush=True)

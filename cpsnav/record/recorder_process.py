@@ -150,7 +150,7 @@ class RecorderProcess:
 
     def on_fates(self, routed: Iterable[tuple[str, FateRecord]]) -> None:
         for edge, record in routed:
-            self._queue.put(("fate", edge, record))
+            self.on_fate(edge, record)
 
     def attach_bus(self, connect: str, prefix: str, auth: Path | None = None,
                    router: bool = False, insecure: bool = False,
@@ -276,8 +276,6 @@ class _BusFeed:
 
     def __init__(self, config, recorder, out, connect: str, prefix: str, auth: Path | None,
                  router: bool, insecure: bool, certs: Path | None, queue_):
-        import zenoh
-
         from cpsnav.zenoh_session import join_config, subscribe_queue
 
         self.recorder, self.out = recorder, out
@@ -296,8 +294,8 @@ class _BusFeed:
         self.after_stop = 0  # emits after stop_ns, not recorded
         self.reported = False
         self.cpu_start: float | None = None  # CPU seconds at the first bulk: the run's start
-        shm.remove_mapped_at_exit()
-        self.session = zenoh.open(join_config(connect, auth, router, insecure, certs))
+        self.session = shm.open_cleaned_at_exit(join_config(connect, auth, router, insecure,
+                                                            certs))
         self._sub = subscribe_queue(self.session, wire.out_key(prefix, "*", "bulk"),
                                     lambda received: queue_.put(("sample", received)))
         self._token = self.session.liveliness().declare_token(wire.alive_key(prefix, "recorder"))

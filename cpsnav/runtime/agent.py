@@ -197,7 +197,7 @@ class Agent:
                 continue
             key, head, payload, arrival = item
             if isinstance(head, wire.BatchHeader):
-                taken = time.monotonic_ns()
+                taken = time.monotonic_ns() if self.timeline is not None else 0
                 if self._receive(sched, key, head, payload):
                     sender = wire.split_key(key)[0]
                     hops[sender].append(arrival - head.sent_ns)
@@ -294,7 +294,7 @@ class Agent:
             before = time.monotonic_ns()
             self.probes[stream].put(wire.PROBE.pack(before))
         head = wire.BatchHeader(progress_ns, time.monotonic_ns(), items, fates)
-        if self.timeline is not None:  # what the probe's put took before the batch's stamp
+        if self.probes:  # probing: the timeline has what the probe's put took
             self.timeline["probes"].append([head.sent_ns, head.sent_ns - before])
         self.pubs[stream].put(self.payloads.build(chunks), attachment=head.pack())
 
@@ -385,8 +385,7 @@ def serve(graph: Graph, name: str, node: Node, connect: str, prefix: str, mode: 
     the scenario's (cpsnav.config.digest), said by a token before the agent's `alive` one;
     `recording`: the scenario's (what the recorder writes: its bulks carry the rest of the
     depth frames as digests; None: every frame in full)."""
-    shm.remove_mapped_at_exit()
-    session = zenoh.open(join_config(connect, auth, router, insecure, certs, name))
+    session = shm.open_cleaned_at_exit(join_config(connect, auth, router, insecure, certs, name))
     agent = None
     config_token = session.liveliness().declare_token(wire.config_key(prefix, name, digest))
     try:

@@ -21,7 +21,8 @@ only the ones that, after the run (`SegmentLog.remove`), are
 
 Every other process with a session (an agent, the recorder, a router, an agent started on
 another host) removes at its exit the segments it then maps that no other live process
-holds (`remove_mapped_at_exit`, the same rule), which covers those no launcher sees.
+holds (`remove_mapped_at_exit`, the same rule; such processes open their sessions with
+`open_cleaned_at_exit`), which covers those no launcher sees.
 
 Why that is safe: nothing is deleted by pattern, so the segments of other runs, tests and
 users sharing the machine are never candidates; a candidate still in use (by anyone, even a
@@ -187,3 +188,12 @@ def remove_mapped_at_exit() -> None:
     global _mapped_at_exit
     _register()
     _mapped_at_exit = True
+
+
+def open_cleaned_at_exit(conf):
+    """A Zenoh session (`conf`, a zenoh.Config) of a process that takes part in a run it does
+    not launch, whose segments go at its exit (`remove_mapped_at_exit`)."""
+    import zenoh  # here: a process that never opens a session need not load Zenoh
+
+    remove_mapped_at_exit()
+    return zenoh.open(conf)
