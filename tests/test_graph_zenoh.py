@@ -153,7 +153,10 @@ def test_probes_time_a_raw_zenoh_hop_beside_every_bus_hop_and_change_nothing(inp
     assert 0.5 * summary["wall_time_s"] < path["span_s"] <= summary["wall_time_s"]
     assert all(v >= 0 for v in path["parts_s"].values())
     assert sum(path["parts_s"].values()) == pytest.approx(path["span_s"], abs=1e-6)
-    assert path["hops"] >= 4 * 29  # four hops a controller period, 30 periods in 3 s
+    # 30 controller periods in 3 s, each with at least two hops on the path: the command to
+    # the plant, and the plant's odometry or (mostly, two hops later) the guidance's reference
+    # back to the controller; which of the two came later is the machine's timing
+    assert path["hops"] >= 2 * 29
     assert {"plant", "sensor", "guidance", "controller"} <= set(path["steps_s"])
 
 
