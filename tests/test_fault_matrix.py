@@ -105,9 +105,12 @@ def _cleanup(proc: subprocess.Popen, out: Path, started: set[int]) -> None:
     proc.wait(30)
 
 
-# Known and not yet fixed: when a realtime run aborts, the launcher's last relayed emit (its
-# sim_time_s) can be one emit (a 30 Hz step) later than the last one the recorder process
-# wrote; lockstep runs and the launcher kills agree exactly.
+# Known and not yet fixed: when a realtime run aborts, its sim_time_s is the hub's last emit,
+# which can be a 30 Hz depth frame that run.mcap does not keep (depth_every_n) and whose fate
+# the relay, a subscriber of its own, had not yet decided: run.mcap's last record is then up
+# to one frame earlier (seen: 0.7667 s against 0.76 s). The other way round, a link's `sent`
+# can count an emit that run.mcap lacks (seen: plant.pose 78 sent, 77 recorded). Lockstep runs
+# and the launcher kills agree exactly.
 REALTIME_SLACK_S = 1 / 30 + 1e-9
 
 
