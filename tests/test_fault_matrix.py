@@ -9,11 +9,13 @@ import signal
 import subprocess
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 import pytest
 from run_bus import wait_for
 
+from cpsnav.nodes import resolve_graph
 from cpsnav.record.read import read_run
 from cpsnav.rundir import PARTIAL, holds_run
 
@@ -105,20 +107,19 @@ def _cleanup(proc: subprocess.Popen, out: Path, started: set[int]) -> None:
     proc.wait(30)
 
 
-# Known and not yet fixed: when a realtime run aborts, its sim_time_s is the hub's last emit,
-# which can be a 30 Hz depth frame that run.mcap does not keep (depth_every_n) and whose fate
-# the relay, a subscriber of its own, had not yet decided: run.mcap's last record is then up
-# to one frame earlier (seen: 0.7667 s against 0.76 s). The other way round, a link's `sent`
-# can count an emit that run.mcap lacks (seen: plant.pose 78 sent, 77 recorded). Lockstep runs
-# and the launcher kills agree exactly.
-REALTIME_SLACK_S = 1 / 30 + 1e-9
-
-
-def _check_recording(folder: Path, summary: dict, slack_s: float = 1e-9) -> None:
-    """run.mcap reads and its last record is no earlier than the summary's sim time."""
+def _check_recording(folder: Path, summary: dict) -> None:
+    """run.mcap reads, its last record is no earlier than the summary's sim time, and each
+    link's `sent` is what run.mcap holds of it: its fates (a link with a channel), or its
+    sender's emits (an ideal link, whose fates are not written)."""
     rec = read_run(folder / "run.mcap")
     last_ns = max((rows[-1][0] for rows in rec.messages.values() if rows), default=0)
-    assert summary["sim_time_s"] <= last_ns / 1e9 + slack_s, (summary["sim_time_s"], last_ns)
+    assert summary["sim_time_s"] <= last_ns / 1e9 + 1e-9, (summary["sim_time_s"], last_ns)
+    fates = Counter(fate["link"] for _, fate in rec.messages.get("/channel/fates", []))
+    for edge in resolve_graph(rec.config()).edges:
+        held = (len(rec.messages.get(f"/{edge.src_node}/{edge.src_port}", []))
+                if edge.channel is None else fates[edge.name])
+        sent = summary["links"].get(edge.name, {"sent": 0})["sent"]  # none before the start
+        assert sent == held, (edge.name, held, summary["links"])
 
 
 def _finish(proc: subprocess.Popen, log: Path, timeout_s: float) -> int:
@@ -160,8 +161,7 @@ def test_an_agent_fault(tmp_path, agent, fault, mode):
             assert (code, summary["status"]) == (1, "aborted"), (code, summary.get("error"))
             assert agent in summary["error"], summary["error"]
             assert summary["sim_time_s"] > 0  # the fault came mid-run
-        aborted_realtime = mode == "realtime" and fault != "stop"
-        _check_recording(out, summary, REALTIME_SLACK_S if aborted_realtime else 1e-9)
+        _check_recording(out, summary)
     finally:
         _cleanup(proc, out, started)
 

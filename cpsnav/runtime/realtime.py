@@ -8,7 +8,10 @@ a delivered message is published on `<prefix>/in/<dst>/<port>` at t0 + t_deliver
 when that has passed. The recorder gets every emit (from the hub's `<prefix>/out/**`
 subscriber) and every fate, on this thread. An interrupt (Ctrl-C, SIGTERM) stops every agent
 at one step time T, STOP_MARGIN_S ahead of the run's clock rounded up to 100 ms: the agents
-get T at once, run their steps up to T, and the recording ends at T. At the end each agent
+get T at once, run their steps up to T, and the recording ends at T. Each emit goes to the
+recorder with its fates (cpsnav.runtime.emit_fates); when a run aborts, an emit the relay did
+not decide and a fate whose emit the hub did not take are left out and counted (the summary's
+left_out_at_abort, ours). At the end each agent
 reports what it measured:
 the latency of every delivery (publication by the sender to arrival at the receiver, the
 channel's delay included) and the wall times of its steps; the summary gets per-link latency
@@ -28,6 +31,7 @@ from cpsnav.graph import Graph
 from cpsnav.messages import decode
 from cpsnav.node import NS_PER_S
 from cpsnav.runtime import inbound, signals, wire
+from cpsnav.runtime.emit_fates import EmitFates
 from cpsnav.runtime.inbound import CLOCK_SLACK_NS
 from cpsnav.runtime.stats import summarize_ns
 
@@ -84,7 +88,7 @@ def run_realtime(graph: Graph, session: zenoh.Session, prefix: str, recorder,
     t0 = time.monotonic_ns() + round(START_MARGIN_S * NS_PER_S)
     relay = graph_relay(graph, session, prefix, t0, fates)
     relay.start()
-    recording = _Recording(recorder, fates, t0, graph.end_ns)
+    recording = _Recording(recorder, fates, t0, graph)
     completed = False
 
     def follow(until_ns: int) -> None:
@@ -112,8 +116,11 @@ def run_realtime(graph: Graph, session: zenoh.Session, prefix: str, recorder,
         completed = True
     finally:
         line.stop()
+        relayed_until = time.monotonic_ns()
         relay.stop()
         timing["wall_time_s"] = max(0.0, time.monotonic_ns() - t0) / NS_PER_S
+        if not completed:
+            timing["left_out_at_abort"] = recording.leave_out(inbox, relayed_until)
         # an aborted run reached the last emit it recorded, not the wall clock's time
         reached = end_s if completed else max(recording.last_t_ns, 0) / NS_PER_S
         timing["sim_time_s"] = min(end_s, timing["wall_time_s"], reached)
@@ -125,6 +132,7 @@ def run_realtime(graph: Graph, session: zenoh.Session, prefix: str, recorder,
     while len(recording.reports) < len(graph.nodes) and time.monotonic() < wait_until:
         recording.take(inbox.get(_POLL_S))
     recording.fates()
+    recording.paired.flush()
     timing.update(_figures(graph, recording.reports))
     relayed = relay.summary()
     timing["relay"] = {"malformed": relayed["malformed"] + recording.malformed,
@@ -135,17 +143,26 @@ def run_realtime(graph: Graph, session: zenoh.Session, prefix: str, recorder,
 
 
 class _Recording:
-    """Feeds the recorder from the hub's out subscriber and the relay's fates."""
+    """Feeds the recorder from the hub's out subscriber and the relay's fates, each emit
+    with its fates (cpsnav.runtime.emit_fates)."""
 
-    def __init__(self, recorder, fates: queue.SimpleQueue, t0_ns: int, end_ns: int):
+    def __init__(self, recorder, fates: queue.SimpleQueue, t0_ns: int, graph: Graph):
         self.recorder = recorder
         self._fates = fates
-        self.t0_ns, self.end_ns = t0_ns, end_ns
+        self.t0_ns, self.end_ns = t0_ns, graph.end_ns
         self.reports: dict[str, dict] = {}
         self.malformed = 0
         self.last_t_ns = -1  # of the emits recorded
-        self.stop_ns = end_ns  # an interrupt's stop time: later emits are not recorded
+        self.stop_ns = graph.end_ns  # an interrupt's stop time: later emits are not recorded
         self.after_stop = 0
+        edges_from: dict[tuple[str, str], list[str]] = {}
+        for e in graph.edges:
+            edges_from.setdefault((e.src_node, e.src_port), []).append(e.name)
+        self.paired = EmitFates(edges_from, self._record_emit, recorder.on_fate)
+
+    def _record_emit(self, emit: tuple) -> None:
+        self.recorder.on_emit(*emit)
+        self.last_t_ns = max(self.last_t_ns, emit[2])
 
     def take(self, item) -> None:
         if item is None:
@@ -160,8 +177,8 @@ class _Recording:
                     self.after_stop += 1
                     return
                 msg = decode(payload)
-                self.recorder.on_emit(node, leaf, head.t_ns, head.seq, msg, payload)
-                self.last_t_ns = max(self.last_t_ns, head.t_ns)
+                self.paired.emit((node, leaf), head.t_ns,
+                                 (node, leaf, head.t_ns, head.seq, msg, payload))
             elif isinstance(head, wire.ReportHeader):
                 self.reports[node] = wire.decode_report(payload)
             else:
@@ -175,7 +192,16 @@ class _Recording:
                 edge, record = self._fates.get(False)
             except queue.Empty:
                 return
-            self.recorder.on_fate(edge, record)
+            self.paired.fate(edge, round(record.t_send * NS_PER_S), record)
+
+    def leave_out(self, inbox, relayed_until_ns: int) -> dict[str, int]:
+        """After an abort (ours): take the emits that came in while the relay still ran and
+        the fates it decided, then leave out what has no partner (emits and fates, counted):
+        the recording ends with whole emits."""
+        while (item := inbox.get(0)) is not None and item[3] <= relayed_until_ns:
+            self.take(item)
+        self.fates()
+        return self.paired.leave_out()
 
 
 def _figures(graph: Graph, reports: dict[str, dict]) -> dict[str, Any]:
