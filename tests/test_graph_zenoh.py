@@ -154,8 +154,8 @@ def test_probes_time_a_raw_zenoh_hop_beside_every_bus_hop_and_change_nothing(inp
     assert all(v >= 0 for v in path["parts_s"].values())
     assert sum(path["parts_s"].values()) == pytest.approx(path["span_s"], abs=1e-6)
     # 30 controller periods in 3 s, each with at least two hops on the path: the command to
-    # the plant, and the plant's odometry or (mostly, two hops later) the guidance's reference
-    # back to the controller; which of the two came later is the machine's timing
+    # the plant, and back to the controller the plant's odometry or (mostly) the guidance's
+    # `desired`, two hops more through the sensor; which came later is the machine's timing
     assert path["hops"] >= 2 * 29
     assert {"plant", "sensor", "guidance", "controller"} <= set(path["steps_s"])
 
