@@ -132,7 +132,7 @@ def run_realtime(graph: Graph, session: zenoh.Session, prefix: str, recorder,
     while len(recording.reports) < len(graph.nodes) and time.monotonic() < wait_until:
         recording.take(inbox.get(_POLL_S))
     recording.fates()
-    recording.paired.flush()
+    recording.flush()
     timing.update(_figures(graph, recording.reports))
     relayed = relay.summary()
     timing["relay"] = {"malformed": relayed["malformed"] + recording.malformed,
@@ -193,6 +193,10 @@ class _Recording:
             except queue.Empty:
                 return
             self.paired.fate(edge, round(record.t_send * NS_PER_S), record)
+
+    def flush(self) -> None:
+        """At the end of a completed run: everything that waits for a partner goes in."""
+        self.paired.flush()
 
     def leave_out(self, inbox, relayed_until_ns: int) -> dict[str, int]:
         """After an abort (ours): take the emits that came in while the relay still ran and
